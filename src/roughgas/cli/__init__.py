@@ -1,0 +1,53 @@
+"""The ``roughgas`` command line: one module per subcommand, each with ``register(subparsers)``.
+
+Errors in user input (ParameterError, a missing file) print one line on stderr and exit 2;
+there is no traceback for a user's mistake.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .._validate import ParameterError
+
+#: Subcommand modules, in the order ``roughgas --help`` lists them.
+SUBCOMMANDS = ["theory"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="roughgas",
+        description="Driven granular gases of rough, inelastic, frictional spheres. "
+        "Units: diameter, particle mass and k_B = 1 unless stated; temperatures are energies per degree of freedom.",
+    )
+    parser.add_argument("--version", action="version", version=f"roughgas {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in SUBCOMMANDS:
+        importlib.import_module(f".{name}", __name__).register(sub)
+    return parser
+
+
+class _ArgumentError(Exception):
+    pass
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ParameterError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as exc:
+        print(f"roughgas {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def float_or_inf(text: str) -> float:
+    """argparse type accepting numbers and 'inf' (for friction)."""
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None

@@ -1,0 +1,107 @@
+r"""Time integration of the mean-field ODEs with diffrax.
+
+The solver integrates y = (log T_tr, rho = T_rot / T_tr):
+
+    d log T_tr / dt = f_tr / T_tr,     d rho / dt = (f_rot - rho f_tr) / T_tr,
+
+where (f_tr, f_rot) = (dT_tr/dt, dT_rot/dt). Both components are scale-free, so one pair of
+tolerances is a relative accuracy on T_tr and on T_rot/T_tr whatever the temperature scale
+(free cooling from T = 1e6 down many decades, T_rot(0) = 0), and T_tr stays positive.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from .._validate import ParameterError, check_range
+from ._closures import Closure, get_closure
+from ._params import MeanFieldParams
+from ._steady import temperature_rates
+
+
+class TemperatureCurves(eqx.Module):
+    """T_tr(t), T_rot(t) [energy] at the requested times t [time]; ``num_steps`` taken."""
+
+    t: jnp.ndarray
+    T_tr: jnp.ndarray
+    T_rot: jnp.ndarray
+    num_steps: jnp.ndarray
+
+
+def _vector_field(t, y, args):
+    params, closure = args
+    T_tr = jnp.exp(y[0])
+    rho = y[1]
+    f_tr, f_rot = temperature_rates(params, T_tr, rho * T_tr, closure)
+    return jnp.stack([f_tr / T_tr, (f_rot - rho * f_tr) / T_tr])
+
+
+@eqx.filter_jit
+def _integrate(params, closure, ts, T_tr0, T_rot0, rtol, atol, solver, max_steps):
+    T_tr0 = jnp.asarray(T_tr0, dtype=float)
+    y0 = jnp.stack([jnp.log(T_tr0), jnp.asarray(T_rot0, dtype=float) / T_tr0])
+    ts = jnp.asarray(ts, dtype=float)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_vector_field),
+        solver,
+        t0=0.0,
+        t1=ts[-1],
+        dt0=None,
+        y0=y0,
+        args=(params, closure),
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+        max_steps=max_steps,
+        throw=True,
+    )
+    T_tr = jnp.exp(sol.ys[:, 0])
+    T_rot = sol.ys[:, 1] * T_tr
+    T_tr = eqx.error_if(T_tr, ~jnp.all(jnp.isfinite(T_tr) & jnp.isfinite(T_rot)), "mean-field solve produced non-finite temperatures")
+    return TemperatureCurves(ts, T_tr, T_rot, sol.stats["num_steps"])
+
+
+def solve(
+    params: MeanFieldParams,
+    ts,
+    *,
+    T_tr0=1.0,
+    T_rot0=0.0,
+    closure: Closure | str = "paper",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    solver=None,
+    max_steps: int = 2**16,
+) -> TemperatureCurves:
+    """Integrate the MF equations from t = 0, returning temperatures at the times ``ts``.
+
+    Args:
+        params: a MeanFieldParams (batched fields work under ``jax.vmap``).
+        ts: increasing sample times >= 0 [time]; the solve starts at t = 0.
+        T_tr0: T_tr(0) > 0 [energy]; T_rot0: T_rot(0) >= 0 [energy].
+        closure: a Closure or its name ("constant", "paper", ...).
+        rtol, atol: tolerances on (log T_tr, T_rot/T_tr): atol is an absolute error of
+            log T_tr (a relative error of T_tr) and of the ratio T_rot/T_tr.
+        solver: a diffrax solver (default Tsit5, adaptive 5th order).
+
+    Raises on a failed solve (diffrax's message) and on non-finite results, also under jit.
+    """
+    check_range("T_tr0", T_tr0, 0.0, np.inf, low_open=True, high_open=True)
+    check_range("T_rot0", T_rot0, 0.0, np.inf, high_open=True)
+    if not isinstance(ts, jnp.ndarray) or not hasattr(ts, "aval") or not _is_tracer(ts):
+        ts_np = np.asarray(ts, dtype=float)
+        if ts_np.ndim != 1 or ts_np.size == 0:
+            raise ParameterError("ts must be a non-empty 1D array of times")
+        if np.any(ts_np < 0) or np.any(np.diff(ts_np) < 0) or not np.all(np.isfinite(ts_np)):
+            raise ParameterError("ts must be finite, >= 0 and non-decreasing")
+    return _integrate(
+        params, get_closure(closure), ts, T_tr0, T_rot0, rtol, atol, solver or diffrax.Tsit5(), max_steps
+    )
+
+
+def _is_tracer(x) -> bool:
+    import jax
+
+    return isinstance(x, jax.core.Tracer)
