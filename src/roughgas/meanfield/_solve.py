@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import diffrax
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -90,7 +91,7 @@ def solve(
     """
     check_range("T_tr0", T_tr0, 0.0, np.inf, low_open=True, high_open=True)
     check_range("T_rot0", T_rot0, 0.0, np.inf, high_open=True)
-    if not isinstance(ts, jnp.ndarray) or not hasattr(ts, "aval") or not _is_tracer(ts):
+    if not isinstance(ts, jax.core.Tracer):
         ts_np = np.asarray(ts, dtype=float)
         if ts_np.ndim != 1 or ts_np.size == 0:
             raise ParameterError("ts must be a non-empty 1D array of times")
@@ -99,9 +100,3 @@ def solve(
     return _integrate(
         params, get_closure(closure), ts, T_tr0, T_rot0, rtol, atol, solver or diffrax.Tsit5(), max_steps
     )
-
-
-def _is_tracer(x) -> bool:
-    import jax
-
-    return isinstance(x, jax.core.Tracer)
