@@ -6,6 +6,7 @@ DIR/temperatures.csv, DIR/meta.json and DIR/temperatures.png (see ``write_run``)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,3 +31,263 @@ class RunResult:
     T_rot: np.ndarray
     collisions: np.ndarray
     info: dict = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------------------------
+# Steady-state estimates with time-correlated samples (blocking / batch means)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MeanEstimate:
+    """Mean of a correlated series and its statistical error (one standard deviation).
+
+    Attributes:
+        mean: sample mean of the series.
+        err: standard error of the mean from blocking (see ``blocked_mean``).
+        block_size: samples per block at the chosen blocking level.
+        blocks: number of blocks at that level.
+        reliable: False if no level met the plateau criterion (too short a series for its
+            correlation time); ``err`` is then the error at the coarsest level with at least
+            ``MIN_BLOCKS`` blocks, a lower bound rather than an estimate.
+    """
+
+    mean: float
+    err: float
+    block_size: int
+    blocks: int
+    reliable: bool
+
+
+#: Fewest blocks a blocking level may have (fewer give an error of the error above 1/sqrt(2*7) ~ 27%).
+MIN_BLOCKS = 8
+
+
+def blocked_mean(x) -> MeanEstimate:
+    r"""Mean of a stationary, time-correlated series with the blocking error estimate.
+
+    Flyvbjerg & Petersen (J. Chem. Phys. 91, 461 (1989)) blocking: at level k the series is cut
+    into n_k = floor(n / 2^k) blocks of B = 2^k consecutive samples; the blocks' means m_j give
+
+        s_k^2 = sum_j (m_j - mean)^2 / (n_k (n_k - 1)),
+
+    which grows with B until B exceeds the correlation time and then stays on a plateau at the
+    true variance of the mean, var(mean) = sigma^2 (2 tau_int) / n. The level is the smallest B
+    with (Lee, Conduit, Nemec, Lopez Rios & Drummond, Phys. Rev. E 83, 066706 (2011); the
+    criterion of the ``pyblock`` package)
+
+        B^3 > 2 n (s_k / s_0)^4,
+
+    i.e. B large against (s_k / s_0)^2 ~ 2 tau_int (so the bias, relative ~ 2 tau_int / B, is
+    small) with as many blocks as possible left (so the error of the error, ~ 1/sqrt(2 n_k), is
+    small). Returns a MeanEstimate; a series with fewer than 2 MIN_BLOCKS samples, or no
+    variance, gets err from the level-0 formula.
+    """
+    x = np.asarray(x, dtype=float).ravel()
+    n = x.size
+    if n == 0:
+        raise ValueError("blocked_mean of an empty series")
+    mean = float(x.mean())
+    if n < 2:
+        return MeanEstimate(mean, math.nan, 1, n, False)
+    levels = []  # (block size, blocks, standard error)
+    blocks = x
+    size = 1
+    while blocks.size >= 2:
+        nb = blocks.size
+        se = math.sqrt(float(np.var(blocks, ddof=1)) / nb)
+        levels.append((size, nb, se))
+        if nb < 2 * MIN_BLOCKS:
+            break
+        blocks = 0.5 * (blocks[0 : 2 * (nb // 2) : 2] + blocks[1 : 2 * (nb // 2) : 2])
+        size *= 2
+    s0 = levels[0][2]
+    if s0 == 0.0:
+        return MeanEstimate(mean, 0.0, 1, n, True)
+    for size, nb, se in levels:
+        if nb >= MIN_BLOCKS and size**3 > 2.0 * n * (se / s0) ** 4:
+            return MeanEstimate(mean, se, size, nb, True)
+    usable = [lv for lv in levels if lv[1] >= MIN_BLOCKS] or levels[:1]
+    size, nb, se = usable[-1]
+    return MeanEstimate(mean, se, size, nb, False)
+
+
+def blocked_ratio(num, den) -> MeanEstimate:
+    r"""R = mean(num) / mean(den) with its error by the delta method and blocking.
+
+    To first order R - R_true = mean(z) with z_i = (num_i - R den_i) / mean(den), so the error
+    of R is the blocking error of the mean of z (which keeps the time correlation and the
+    correlation between numerator and denominator).
+    """
+    num = np.asarray(num, dtype=float).ravel()
+    den = np.asarray(den, dtype=float).ravel()
+    d = den.mean()
+    R = float(num.mean() / d)
+    z = blocked_mean((num - R * den) / d)
+    return MeanEstimate(R, z.err, z.block_size, z.blocks, z.reliable)
+
+
+def steady_window(t, fraction: float = 0.5) -> np.ndarray:
+    """Boolean mask of the samples with t >= t_0 + (1 - fraction) (t_end - t_0): the last ``fraction`` of the run."""
+    t = np.asarray(t, dtype=float)
+    start = t[0] + (1.0 - fraction) * (t[-1] - t[0])
+    return t >= start
+
+
+def measured_steady_state(result: RunResult, fraction: float = 0.5) -> dict:
+    """Steady T_tr, T_rot, R = T_rot/T_tr (and T_tr_local if recorded) over the run's last ``fraction``.
+
+    Each value X comes with X_err (blocking error, one standard deviation, see ``blocked_mean``);
+    ``window`` is the time interval used, ``block_size`` the blocks (in samples) behind each
+    error, ``reliable`` False where the series was too short for its correlation time.
+    Also the measured collision frequency per particle over the window [1/time] when the
+    particle number is known (info["N"]).
+    """
+    t = np.asarray(result.t, dtype=float)
+    mask = steady_window(t, fraction)
+    est = {
+        "T_tr": blocked_mean(np.asarray(result.T_tr)[mask]),
+        "T_rot": blocked_mean(np.asarray(result.T_rot)[mask]),
+        "R": blocked_ratio(np.asarray(result.T_rot)[mask], np.asarray(result.T_tr)[mask]),
+    }
+    local = result.info.get("observables", {}).get("T_tr_local")
+    if local is not None:
+        est["T_tr_local"] = blocked_mean(np.asarray(local)[mask])
+    out = {"window": [float(t[mask][0]), float(t[-1])], "samples": int(mask.sum())}
+    for k, e in est.items():
+        out[k] = e.mean
+        out[f"{k}_err"] = e.err
+    out["block_size"] = {k: e.block_size for k, e in est.items()}
+    out["reliable"] = all(e.reliable for e in est.values())
+    N = result.info.get("N")
+    coll = np.asarray(result.collisions, dtype=float)[mask]
+    tw = t[mask]
+    if N and tw[-1] > tw[0]:
+        out["collision_frequency"] = float((coll[-1] - coll[0]) / (N * (tw[-1] - tw[0])))
+    out["method"] = (
+        "means over the window; errors by Flyvbjerg-Petersen blocking with the pyblock "
+        "criterion B^3 > 2 n (s_B/s_1)^4 (Lee et al. PRE 83, 066706); R's error by the delta method on T_rot - R T_tr"
+    )
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Mean-field reference and the run directory
+# --------------------------------------------------------------------------------------------
+
+#: info keys that describe the contact law and time step (copied to meta.json "contact").
+CONTACT_KEYS = ("dt", "steps", "t_n", "k_n", "gamma_n", "k_t", "contact_time", "steps_per_contact",
+                "contact_time_over_mean_free_time")
+
+#: info keys copied to the top level of meta.json.
+TOP_LEVEL_KEYS = ("engine", "seed", "wall_s", "compile_s", "particle_steps_per_s", "collisions_per_s")
+
+
+def driven_meanfield_params(scene):
+    r"""The scene's MeanFieldParams with the driving of a momentum-conserving simulation.
+
+    Removing the mean kick each step leaves each velocity component a kick of variance
+    xi0^2 dt (1 - 1/N), so the simulation's energy input is m xi0^2 (1 - 1/N) per particle per
+    unit time: the theory is evaluated at xi0_eff = xi0 sqrt(1 - 1/N).
+    """
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    params = scene.meanfield_params
+    N = scene.particles.N
+    xi_eff = jnp.asarray(scene.driving.xi0 * math.sqrt(1.0 - 1.0 / N))
+    return eqx.tree_at(lambda p: p.driving_amplitude, params, xi_eff)
+
+
+def theory_closures() -> list[str]:
+    """The MF closures meta.json reports: "constant", "paper", and "coulomb" when registered."""
+    from .meanfield import closure_names
+
+    names = closure_names()
+    return [c for c in ("constant", "paper", "coulomb") if c in names]
+
+
+def theory_steady_states(scene) -> dict:
+    """closure name -> MF steady state (``SteadyState.as_dict()``) for the scene's driven gas."""
+    from .meanfield import steady_state
+
+    params = driven_meanfield_params(scene)
+    return {c: steady_state(params, c).as_dict() for c in theory_closures()}
+
+
+def write_run(directory, scene, result: RunResult, *, steady_fraction: float = 0.5) -> dict:
+    """Write a run directory and return the meta dictionary written to meta.json.
+
+    Files (each written atomically):
+        temperatures.csv  columns t, T_tr, T_rot, collisions (+ T_tr_local when the engine
+                          records it); t [time] from the start of driving, temperatures [energy],
+                          collisions cumulative since t = 0.
+        meta.json         "scene" (the scene as a dict), "contact" (derived contact parameters),
+                          engine, seed, version, wall_s, compile_s, throughput, "steady" (the
+                          measured steady state over the last ``steady_fraction`` of the run,
+                          see ``measured_steady_state``), "theory" (MF steady state per closure,
+                          with the momentum-conserving driving m xi0^2 (1 - 1/N)), "info" (the
+                          engine's remaining scalar facts).
+        temperatures.png  T/T^eq against t/t_c: simulation and MF curves solved from the
+                          simulation's t = 0 temperatures; both scaled by the "paper" closure's
+                          T^eq and t_c (the "constant" closure when "paper" is absent).
+    """
+    from pathlib import Path
+
+    from . import __version__
+    from .io import write_csv_atomic, write_json_atomic
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    t = np.asarray(result.t, dtype=float)
+    columns = {"t": t, "T_tr": result.T_tr, "T_rot": result.T_rot, "collisions": result.collisions}
+    observables = dict(result.info.get("observables", {}))
+    if "T_tr_local" in observables:
+        columns["T_tr_local"] = observables["T_tr_local"]
+    write_csv_atomic(directory / "temperatures.csv", columns)
+
+    steady = measured_steady_state(result, steady_fraction)
+    theory = theory_steady_states(scene)
+    for ss in theory.values():
+        ss["sim_over_theory"] = {"T_tr": steady["T_tr"] / ss["T_tr_eq"],
+                                 "R": steady["R"] / ss["R"] if ss["R"] > 0 else math.nan}
+    info = {k: v for k, v in result.info.items() if k != "observables"}
+    meta = {"name": scene.name, "version": __version__}
+    meta.update({k: info[k] for k in TOP_LEVEL_KEYS if k in info})
+    meta["scene"] = scene.to_dict()
+    meta["contact"] = {k: info[k] for k in CONTACT_KEYS if k in info}
+    meta["steady"] = steady
+    meta["theory"] = theory
+    meta["theory_driving"] = "m xi0^2 (1 - 1/N) (momentum-conserving kicks)"
+    meta["info"] = {k: v for k, v in info.items() if np.ndim(v) == 0 and k not in TOP_LEVEL_KEYS and k not in CONTACT_KEYS}
+    write_json_atomic(directory / "meta.json", meta)
+    _plot_run(directory / "temperatures.png", scene, result, theory)
+    return meta
+
+
+def _plot_run(path, scene, result: RunResult, theory: dict) -> None:
+    from .meanfield import solve
+    from .plotting import save_rescaled_temperatures
+
+    ref = theory.get("paper") or theory[next(iter(theory))]
+    scale = dict(T_tr_eq=ref["T_tr_eq"], T_rot_eq=ref["T_rot_eq"], t_c=ref["t_c"])
+    t = np.asarray(result.t, dtype=float)
+    series = [dict(t=t, T_tr=result.T_tr, T_rot=result.T_rot, label=f"simulation ({result.info.get('engine', '?')})",
+                   style=".", **scale)]
+    local = result.info.get("observables", {}).get("T_tr_local")
+    if local is not None:
+        series.append(dict(t=t, T_tr=local, T_rot=np.full_like(t, np.nan), label="simulation, local T_tr",
+                           style="x", **scale))
+    params = driven_meanfield_params(scene)
+    ts = np.linspace(0.0, max(float(t[-1]), 0.0), 400)
+    T0, R0 = float(np.asarray(result.T_tr)[0]), float(np.asarray(result.T_rot)[0])
+    for closure in theory:
+        curves = solve(params, ts, T_tr0=T0, T_rot0=max(R0, 0.0), closure=closure)
+        series.append(dict(t=ts, T_tr=np.asarray(curves.T_tr), T_rot=np.asarray(curves.T_rot),
+                           label=f"MF ({closure})", style="-", **scale))
+    c = scene.collision
+    save_rescaled_temperatures(
+        path, series,
+        title=(f"{scene.name}: N={scene.particles.N}, phi={scene.particles.area_fraction:g}, r_n={c.normal_restitution:g}, "
+               f"r_t^m={c.max_tangential_restitution:g}, mu={c.friction:g}"),
+    )

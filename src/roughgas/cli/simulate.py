@@ -1,0 +1,75 @@
+"""``roughgas simulate``: run a scene with an engine and write a run directory.
+
+DIR/temperatures.csv, DIR/meta.json and DIR/temperatures.png are described in
+``roughgas.output.write_run``; checkpoints of long runs are kept in DIR, so ``--resume``
+continues an interrupted run from its last checkpoint with the same trajectory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+HELP = """Simulate a randomly driven 2D gas of rough spheres and compare it with mean-field theory.
+SCENE is a scene .toml file or a packaged scene name (`roughgas scenes` lists them). Units:
+diameter, mass and k_B = 1 unless the scene says otherwise; times in sigma sqrt(m / T) for T = 1.
+Writes DIR/temperatures.csv (t,T_tr,T_rot,collisions[,T_tr_local]), DIR/meta.json (scene,
+contact parameters, timings, measured steady state with blocking errors, MF steady states)
+and DIR/temperatures.png (T/T^eq against t/t_c, simulation and MF theory)."""
+
+#: engine name -> module with ``run(scene, *, progress, checkpoint_dir, resume) -> RunResult``.
+ENGINES = {"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc"}
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate a scene and write temperatures, meta.json and a plot",
+                       description=HELP)
+    p.add_argument("scene", metavar="SCENE", help="scene .toml file or packaged scene name")
+    p.add_argument("--out", required=True, metavar="DIR", help="run directory (created; checkpoints live here too)")
+    p.add_argument("--N", type=int, help="override [particles] N (number of particles)")
+    p.add_argument("--duration", type=float, help="override [protocol] duration (time after driving starts)")
+    p.add_argument("--seed", type=int, help="override [protocol] seed")
+    p.add_argument("--engine", choices=sorted(ENGINES), default="soft",
+                   help="soft: soft-sphere DEM (default); dsmc: direct simulation Monte Carlo")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar on stderr (default: on when stderr is a terminal)")
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint in DIR")
+    p.set_defaults(func=run)
+
+
+def engine_run(name: str):
+    """The ``run`` function of engine ``name`` (ParameterError if it is not installed)."""
+    from .._validate import ParameterError
+
+    try:
+        module = importlib.import_module(ENGINES[name])
+    except ModuleNotFoundError as exc:
+        raise ParameterError(f"--engine {name}: engine module {ENGINES[name]} is not available ({exc})") from None
+    return module.run
+
+
+def scene_with_overrides(args):
+    from ..scenes import load_scene
+
+    scene = load_scene(args.scene)
+    overrides = {"particles.N": args.N, "protocol.duration": args.duration, "protocol.seed": args.seed}
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    return scene.replace(**overrides) if overrides else scene
+
+
+def run(args) -> int:
+    from ..output import write_run
+
+    scene = scene_with_overrides(args)
+    progress = sys.stderr.isatty() if args.progress is None else args.progress
+    result = engine_run(args.engine)(scene, progress=progress, checkpoint_dir=args.out, resume=args.resume)
+    meta = write_run(args.out, scene, result)
+    s = meta["steady"]
+    print(f"wrote {args.out}/temperatures.csv, meta.json, temperatures.png "
+          f"(wall {meta.get('wall_s', float('nan')):.1f} s)")
+    print(f"  steady T_tr = {s['T_tr']:.5g} +- {s['T_tr_err']:.2g}, T_rot = {s['T_rot']:.5g} +- {s['T_rot_err']:.2g}, "
+          f"R = {s['R']:.4g} +- {s['R_err']:.2g}  (t >= {s['window'][0]:g})")
+    for closure, ss in meta["theory"].items():
+        print(f"  MF ({closure}): T_tr_eq = {ss['T_tr_eq']:.5g}, R = {ss['R']:.4g}, t_c = {ss['t_c']:.4g}")
+    return 0

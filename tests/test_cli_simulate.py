@@ -1,0 +1,157 @@
+"""Tests of ``roughgas simulate``: the run directory it writes, its arguments, its errors.
+
+The plumbing is tested against a stand-in engine defined here (it records its call and
+returns a synthetic RunResult); the real soft-sphere engine runs once per session on a tiny
+scene (N = 64) and its files are checked for the required columns and keys.
+"""
+
+import importlib.util
+import json
+import math
+
+import numpy as np
+import pytest
+
+from roughgas.cli import main
+from roughgas.cli import simulate as cli_simulate
+from roughgas.io import read_csv
+from roughgas.output import RunResult
+
+REQUIRED_META = ("scene", "contact", "seed", "version", "wall_s", "compile_s", "steady", "theory")
+STEADY_KEYS = ("T_tr", "T_tr_err", "T_rot", "T_rot_err", "R", "R_err")
+
+
+class StandIn:
+    """Records the engine call; returns a synthetic run (relaxation to 2 and 0.5 plus noise)."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, scene, *, progress=False, checkpoint_dir=None, resume=False):
+        self.calls.append(dict(scene=scene, progress=progress, checkpoint_dir=checkpoint_dir, resume=resume))
+        pr = scene.protocol
+        t = np.arange(0.0, pr.duration + 0.5 * pr.sample_interval, pr.sample_interval)
+        rng = np.random.default_rng(pr.seed)
+        T_tr = 2.0 - np.exp(-t) + 0.01 * rng.standard_normal(t.size)
+        T_rot = 0.5 * (1 - np.exp(-t)) + 0.01 * rng.standard_normal(t.size)
+        info = {"engine": "stand-in", "seed": pr.seed, "wall_s": 0.1, "compile_s": 0.0,
+                "particle_steps_per_s": 1.0, "N": scene.particles.N}
+        return RunResult(t, T_tr, T_rot, np.arange(t.size) * 10.0, info)
+
+
+@pytest.fixture
+def stand_in(monkeypatch):
+    engine = StandIn()
+    monkeypatch.setattr(cli_simulate, "engine_run", lambda name: engine)
+    return engine
+
+
+def test_overrides_and_engine_arguments(tmp_path, stand_in):
+    out = tmp_path / "run"
+    assert main(["simulate", "dilute", "--out", str(out), "--N", "100", "--duration", "3", "--seed", "11",
+                 "--no-progress", "--resume"]) == 0
+    (call,) = stand_in.calls
+    s = call["scene"]
+    assert (s.particles.N, s.protocol.duration, s.protocol.seed) == (100, 3.0, 11)
+    assert s.particles.area_fraction == 0.05  # the rest of the packaged scene is kept
+    assert call["checkpoint_dir"] == str(out) and call["resume"] is True and call["progress"] is False
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["scene"]["particles"]["N"] == 100 and meta["seed"] == 11
+    # steady window: t >= 1.5, where 2 - exp(-t) has relaxed to within 0.22 of 2: mean over the
+    # window is 2 - (exp(-1.5) - exp(-3))/1.5 = 1.884 within noise 0.01/sqrt(16).
+    assert meta["steady"]["T_tr"] == pytest.approx(2 - (math.exp(-1.5) - math.exp(-3)) / 1.5, abs=0.02)
+
+
+def test_progress_defaults_to_off_when_stderr_is_not_a_terminal(tmp_path, stand_in):
+    assert main(["simulate", "demo", "--out", str(tmp_path / "r"), "--duration", "1"]) == 0
+    assert stand_in.calls[0]["progress"] is False and stand_in.calls[0]["resume"] is False
+    assert main(["simulate", "demo", "--out", str(tmp_path / "r"), "--duration", "1", "--progress"]) == 0
+    assert stand_in.calls[1]["progress"] is True
+
+
+@pytest.mark.parametrize(
+    "args, named",
+    [
+        (["simulate", "no-such-scene", "--out", "X"], "no-such-scene"),
+        (["simulate", "demo", "--out", "X", "--N", "1"], "N"),
+        (["simulate", "demo", "--out", "X", "--duration", "-1"], "duration"),
+        (["simulate", "demo", "--out", "X", "--seed", "-3"], "seed"),
+        (["simulate", "missing.toml", "--out", "X"], "missing.toml"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(args, named, tmp_path, capsys, stand_in):
+    args = [str(tmp_path / "X") if a == "X" else a for a in args]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and named in err[0], err
+    assert not stand_in.calls
+
+
+def test_bad_scene_file_names_the_key(tmp_path, capsys, stand_in):
+    path = tmp_path / "bad.toml"
+    path.write_text("[particles]\nN = 64\narea_fraction = 0.3\n[collision]\nnormal_restitution = 2\n"
+                    "max_tangential_restitution = 0\n")
+    assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert "normal_restitution" in capsys.readouterr().err
+
+
+def test_unavailable_engine_is_an_error(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(cli_simulate.ENGINES, "dsmc", "roughgas._no_such_engine")
+    assert main(["simulate", "demo", "--out", str(tmp_path / "o"), "--engine", "dsmc"]) == 2
+    assert "dsmc" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------------------
+# The real soft-sphere engine, once per session on a tiny scene
+# ------------------------------------------------------------------------------------------
+
+HAVE_ENGINE = importlib.util.find_spec("roughgas.simulate") is not None
+TINY = """
+[particles]
+N = 64
+area_fraction = 0.2
+[collision]
+normal_restitution = 0.9
+max_tangential_restitution = 0.4
+friction = 0.5
+[protocol]
+equilibration_time = 0.5
+duration = 2.0
+sample_interval = 0.05
+seed = 3
+[numerics]
+steps_per_contact = 10
+"""
+
+
+@pytest.fixture(scope="session")
+def soft_run(tmp_path_factory):
+    if not HAVE_ENGINE:
+        pytest.skip("roughgas.simulate (the soft-sphere engine) is not installed")
+    base = tmp_path_factory.mktemp("cli_soft")
+    (base / "tiny.toml").write_text(TINY)
+    out = base / "run"
+    rc = main(["simulate", str(base / "tiny.toml"), "--out", str(out), "--no-progress"])
+    return rc, out
+
+
+def test_soft_engine_run_directory(soft_run):
+    rc, out = soft_run
+    assert rc == 0
+    cols = read_csv(out / "temperatures.csv")
+    assert list(cols)[:4] == ["t", "T_tr", "T_rot", "collisions"]
+    assert cols["t"][0] == pytest.approx(0.0, abs=1e-12)  # t = 0 when driving starts
+    assert cols["t"][-1] == pytest.approx(2.0, abs=0.05 + 1e-9)
+    assert np.all(np.diff(cols["collisions"]) >= 0)  # cumulative
+    assert np.all(cols["T_tr"] > 0) and np.all(cols["T_rot"] >= 0)
+    meta = json.loads((out / "meta.json").read_text())
+    for key in REQUIRED_META:
+        assert key in meta, key
+    assert "particle_steps_per_s" in meta and meta["particle_steps_per_s"] > 0
+    for key in STEADY_KEYS:
+        assert math.isfinite(meta["steady"][key]), key
+    assert meta["seed"] == 3 and meta["scene"]["particles"]["N"] == 64
+    assert {"constant", "paper"} <= set(meta["theory"])
+    for key in ("dt", "k_n", "gamma_n", "k_t"):
+        assert meta["contact"][key] > 0 if key != "k_t" else meta["contact"][key] >= 0, key
+    assert (out / "temperatures.png").read_bytes()[:4] == b"\x89PNG"

@@ -1,0 +1,119 @@
+"""Tests of roughgas.output: the blocking error of a correlated mean, and the run directory."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from roughgas import meanfield as mf
+from roughgas.io import read_csv
+from roughgas.output import RunResult, blocked_mean, blocked_ratio, driven_meanfield_params, write_run
+from roughgas.scenes import load_scene
+
+
+def ar1(rng, a, shape):
+    """AR(1) series x_t = a x_{t-1} + sqrt(1 - a^2) e_t along the last axis, stationary, unit variance."""
+    e = rng.standard_normal(shape) * math.sqrt(1.0 - a * a)
+    x0 = rng.standard_normal(shape[:-1])
+    e[..., 0] = x0  # start in the stationary distribution
+    return lfilter([1.0], [1.0, -a], e, axis=-1)
+
+
+def ar1_var_of_mean(a, n):
+    """Exact variance of the mean of n consecutive samples of the unit-variance AR(1) series."""
+    return ((1 + a) / (1 - a) - 2 * a * (1 - a**n) / (n * (1 - a) ** 2)) / n
+
+
+def test_blocking_error_matches_ar1_variance_of_mean():
+    # a = 0.9: 2 tau_int = (1 + a)/(1 - a) = 19, so the naive error sd/sqrt(n) is 4.4 times too small.
+    rng = np.random.default_rng(1)
+    a, n, M = 0.9, 2**14, 200
+    x = ar1(rng, a, (M, n))
+    ests = [blocked_mean(row) for row in x]
+    exact = ar1_var_of_mean(a, n)
+    # The closed form is itself right for this generator: the scatter of the M means has a
+    # relative standard error sqrt(2/(M-1)) = 10% in variance; 3 sigma.
+    assert np.var([e.mean for e in ests], ddof=1) / exact == pytest.approx(1.0, abs=0.3)
+    # Blocking: each err^2 has relative sd ~ sqrt(2 / blocks) ~ 18% (64 blocks), so the mean over
+    # 200 series is within ~1.3%; the blocks of B = 256 samples carry a known downward bias
+    # 2a / (B (1 - a^2)) = 3.7%. Tolerance 0.90..1.04 covers bias plus 3 sigma.
+    ratio = np.mean([e.err**2 for e in ests]) / exact
+    assert 0.90 < ratio < 1.04, ratio
+    assert all(e.reliable for e in ests)
+    naive = np.mean(np.var(x, axis=1, ddof=1) / n)
+    assert naive / exact < 0.1  # the test can tell a correlated estimate from a naive one
+
+
+def test_blocking_white_noise_is_the_naive_error():
+    rng = np.random.default_rng(2)
+    x = 3.0 + 2.0 * rng.standard_normal(4096)
+    e = blocked_mean(x)
+    # Uncorrelated samples: err = sd / sqrt(n) = 2 / 64; the error of a blocking estimate with
+    # >= 64 blocks is <= 1/sqrt(2*63) = 9% (and the level may be coarser); allow 30%.
+    assert e.err == pytest.approx(2.0 / 64.0, rel=0.3)
+    assert e.mean == pytest.approx(3.0, abs=4 * 2.0 / 64.0)
+
+
+def test_blocked_ratio_error_matches_monte_carlo():
+    # R = mean(num)/mean(den) with num = 0.3 den + AR(1) noise: delta-method error against the
+    # scatter of R over independent series (relative standard error of that variance 10%).
+    rng = np.random.default_rng(3)
+    a, n, M = 0.8, 2**13, 200
+    den = 2.0 + 0.2 * ar1(rng, a, (M, n))
+    num = 0.3 * den + 0.05 * ar1(rng, a, (M, n))
+    ests = [blocked_ratio(p, q) for p, q in zip(num, den)]
+    scatter = np.var([e.mean for e in ests], ddof=1)
+    ratio = np.mean([e.err**2 for e in ests]) / scatter
+    assert ratio == pytest.approx(1.0, abs=0.3)
+    assert np.mean([e.mean for e in ests]) == pytest.approx(0.3, abs=4 * math.sqrt(scatter / M))
+
+
+def test_theory_uses_momentum_conserving_driving():
+    # T_tr^eq ~ (m xi0^2)^{2/3}: removing the mean kick multiplies the input by (1 - 1/N).
+    scene = load_scene("demo").replace(**{"particles.N": 16})
+    plain = mf.steady_state(scene.meanfield_params, "paper")
+    driven = mf.steady_state(driven_meanfield_params(scene), "paper")
+    assert float(driven.T_tr_eq) == pytest.approx(float(plain.T_tr_eq) * (15 / 16) ** (2 / 3), rel=1e-12)
+    assert float(driven.R) == pytest.approx(float(plain.R), rel=1e-12)
+
+
+def fake_result(scene, rng, S=201):
+    """Synthetic run (not an engine): exponential approach to the MF steady state plus AR(1) noise."""
+    ss = mf.steady_state(driven_meanfield_params(scene), "paper")
+    t = np.linspace(0.0, scene.protocol.duration, S)
+    relax = np.exp(-t / float(ss.t_c))
+    T_tr = float(ss.T_tr_eq) + (1.0 - float(ss.T_tr_eq)) * relax + 0.01 * ar1(rng, 0.5, (S,))
+    T_rot = float(ss.T_rot_eq) * (1 - relax) + 0.005 * ar1(rng, 0.5, (S,))
+    coll = np.cumsum(np.full(S, 100.0)) - 100.0
+    info = {"engine": "fake", "seed": 7, "wall_s": 1.5, "compile_s": 0.5, "particle_steps_per_s": 1e6,
+            "dt": 1e-3, "steps": 1000, "t_n": 0.02, "k_n": 1e4, "gamma_n": 1.0, "k_t": 1e3, "N": scene.particles.N,
+            "observables": {"T_tr_local": T_tr * 0.98}}
+    return RunResult(t, T_tr, T_rot, coll, info), ss
+
+
+def test_write_run_files(tmp_path):
+    scene = load_scene("demo")
+    result, ss = fake_result(scene, np.random.default_rng(4))
+    meta = write_run(tmp_path / "run", scene, result)
+    cols = read_csv(tmp_path / "run" / "temperatures.csv")
+    assert list(cols) == ["t", "T_tr", "T_rot", "collisions", "T_tr_local"]
+    np.testing.assert_allclose(cols["T_tr"], result.T_tr, rtol=1e-15)  # %.17g round-trips float64
+    on_disk = json.loads((tmp_path / "run" / "meta.json").read_text())
+    assert on_disk["scene"]["collision"]["friction"] == 0.5
+    for key in ("scene", "contact", "seed", "version", "wall_s", "compile_s", "particle_steps_per_s", "steady", "theory"):
+        assert key in on_disk, key
+    for key in ("T_tr", "T_tr_err", "T_rot", "T_rot_err", "R", "R_err", "T_tr_local", "T_tr_local_err"):
+        assert math.isfinite(on_disk["steady"][key]), key
+    assert set(on_disk["theory"]) >= {"constant", "paper"}
+    assert on_disk["contact"]["k_n"] == 1e4
+    # Second half of a series that relaxed (t_c ~ 1 << duration) to T_eq plus noise of sd 0.01:
+    # the mean is T_eq within a few errors (the relaxation tail exp(-5/t_c) is negligible).
+    s = on_disk["steady"]
+    assert abs(s["T_tr"] - float(ss.T_tr_eq)) < 5 * s["T_tr_err"] + 1e-3
+    assert s["window"][0] == pytest.approx(scene.protocol.duration / 2)
+    assert s["collision_frequency"] == pytest.approx(100.0 / (scene.particles.N * 0.05))
+    png = (tmp_path / "run" / "temperatures.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    assert meta["steady"]["T_tr"] == s["T_tr"]
