@@ -133,15 +133,18 @@ def impact_averaged_tangential_restitution(rule: CollisionRule):
         <r_t>  = -1 + K asinh(c),   c = (1 + r_t^m) / K
 
     written as ``-1 + (1 + r_t^m) asinh(c)/c`` so that mu = inf (c = 0) gives r_t^m and
-    mu = 0 gives -1, with finite gradients everywhere (dimensionless).
+    mu = 0 gives -1, with finite gradients everywhere (dimensionless). At mu = 0 the exact
+    derivative d<r_t>/dmu diverges (like -ln mu); the gradient returned there is 0.
     """
     rtm = rule.max_tangential_restitution
     mu = rule.friction
-    k = mu * (1.0 + rule.normal_restitution) * (1.0 + 1.0 / rule.inertia_factor)
-    k_pos = k > 0
-    c = jnp.where(k_pos, (1.0 + rtm) / jnp.where(k_pos, k, 1.0), 0.0)
+    k0 = (1.0 + rule.normal_restitution) * (1.0 + 1.0 / rule.inertia_factor)  # K / mu > 0
+    # c = (1 + r_t^m) / (mu k0), with mu = inf -> c = 0 and mu = 0 -> the branch -1, both
+    # written so that no inf * 0 reaches the value or the gradient (d/dr_n at mu = inf is 0).
+    finite_pos = jnp.isfinite(mu) & (mu > 0)
+    c = jnp.where(finite_pos, (1.0 + rtm) / (jnp.where(finite_pos, mu, 1.0) * k0), 0.0)
     small = c < 1e-4
     c_safe = jnp.where(small, 1.0, c)
     # asinh(c)/c, with its series 1 - c^2/6 + 3 c^4/40 near c = 0 (mu -> inf).
     ratio = jnp.where(small, 1.0 - c**2 / 6.0 + 3.0 * c**4 / 40.0, jnp.arcsinh(c_safe) / c_safe)
-    return jnp.where(k_pos, -1.0 + (1.0 + rtm) * ratio, -1.0)
+    return jnp.where(mu > 0, -1.0 + (1.0 + rtm) * ratio, -1.0)

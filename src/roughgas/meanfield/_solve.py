@@ -97,6 +97,11 @@ def solve(
             raise ParameterError("ts must be a non-empty 1D array of times")
         if np.any(ts_np < 0) or np.any(np.diff(ts_np) < 0) or not np.all(np.isfinite(ts_np)):
             raise ParameterError("ts must be finite, >= 0 and non-decreasing")
+    # Arrays, not Python floats: filter_jit treats non-arrays as static, so a new T_tr0 or a
+    # list of times would otherwise compile a new program. rtol, atol, solver and max_steps
+    # are static (a new value compiles once more).
+    as_array = lambda x: jnp.asarray(x, dtype=float)  # noqa: E731
     return _integrate(
-        params, get_closure(closure), ts, T_tr0, T_rot0, rtol, atol, solver or diffrax.Tsit5(), max_steps
+        params, get_closure(closure), as_array(ts), as_array(T_tr0), as_array(T_rot0), rtol, atol,
+        solver or diffrax.Tsit5(), max_steps,
     )

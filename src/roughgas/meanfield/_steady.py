@@ -40,7 +40,8 @@ class SteadyState(eqx.Module):
         r_t_eff: effective tangential restitution used by the closure (dimensionless).
         R: T_rot^eq / T_tr^eq.
         gamma: the dissipation coefficient A - B R (dimensionless).
-        T_tr_eq, T_rot_eq: steady temperatures [energy]; inf if gamma = 0 with driving.
+        T_tr_eq, T_rot_eq: steady temperatures [energy]; inf if gamma = 0 with driving,
+            0 without driving (see ``steady_state``).
         chi: pair correlation at contact.
         omega: Enskog collision frequency at T_tr^eq [1/time].
         t_c: the paper's relaxation time 1 / (3 gamma omega) [time].
@@ -72,26 +73,56 @@ def dissipation_coefficient(params: MeanFieldParams, R, closure: Closure):
 
 
 def steady_state(params: MeanFieldParams, closure: Closure | str = "paper") -> SteadyState:
-    """Closed-form steady state, relaxation time and linearised rates of the MF theory."""
+    """Closed-form steady state, relaxation time and linearised rates of the MF theory.
+
+    The rates are homogeneous of degree 3/2 in the temperatures, so the Jacobian at
+    (T_tr^eq, R T_tr^eq) is sqrt(T_tr^eq) times the Jacobian at (1, R): the rates are
+    computed that way, which stays finite in the limits below. Degenerate cases (no NaN):
+
+    * free cooling (xi0 = 0): T_tr^eq = T_rot^eq = 0 (the state the gas cools towards),
+      omega = 0, all rates 0 and t_c = inf; with gamma = 0 as well (elastic and smooth or
+      perfectly rough, every temperature is stationary) the same zeros are returned.
+    * driving without dissipation (xi0 > 0, gamma = 0: r_n = 1 with r_t = +-1): no steady
+      state, the gas heats without bound: T_tr^eq = T_rot^eq = omega = inf, t_c = inf,
+      paper_rate = slow_rate = 0, fast_rate = inf where a second mode relaxes (else 0).
+    """
     closure = get_closure(closure)
     R = closure.steady_ratio(params)
     gamma = dissipation_coefficient(params, R, closure)
     G = rate_prefactor(params)
-    drive = params.mass * params.driving_amplitude**2
-    T_tr = (drive / (G * gamma)) ** (2.0 / 3.0)
-    T_rot = R * T_tr
+    m = params.mass
+    xi0 = params.driving_amplitude
+    driven = xi0 > 0
+    dissipative = gamma > 0
+    finite = driven & dissipative
+    # T_tr^eq = (m / (G gamma))^{2/3} |xi0|^{4/3}: written with |xi0|^{4/3} so that the
+    # gradient at xi0 = 0 is the true 0 (not inf * 0); guarded where gamma <= 0.
+    gamma_safe = jnp.where(dissipative, gamma, 1.0)
+    T_tr = jnp.where(
+        finite,
+        (m / (G * gamma_safe)) ** (2.0 / 3.0) * jnp.abs(xi0) ** (4.0 / 3.0),
+        jnp.where(driven, jnp.inf, 0.0),
+    )
+    T_rot = jnp.where(jnp.isfinite(T_tr), R * jnp.where(jnp.isfinite(T_tr), T_tr, 0.0), jnp.inf)
     omega = collision_frequency(params, T_tr)
-    paper_rate = 3.0 * gamma * omega
-    slow, fast = linearised_rates(params, T_tr, T_rot, closure)
+    # 3 gamma omega = (3/2) G gamma sqrt(T_tr^eq) = (3/2) (G gamma)^{2/3} (m xi0^2)^{1/3}.
+    paper_rate = jnp.where(
+        finite, 1.5 * (G * gamma_safe) ** (2.0 / 3.0) * m ** (1.0 / 3.0) * jnp.abs(xi0) ** (2.0 / 3.0), 0.0
+    )
+    t_c = jnp.where(paper_rate > 0, 1.0 / jnp.where(paper_rate > 0, paper_rate, 1.0), jnp.inf)
+    slow1, fast1 = linearised_rates(params, 1.0, R, closure)  # rates at T_tr = 1 (scale sqrt(T))
+    sqrt_T = jnp.sqrt(jnp.where(finite, T_tr, 0.0))
+    slow = jnp.where(finite, sqrt_T * slow1, 0.0)
+    fast = jnp.where(finite, sqrt_T * fast1, jnp.where(driven & (fast1 > 0), jnp.inf, 0.0))
     return SteadyState(
-        r_t_eff=closure.effective_tangential_restitution(params, T_tr, T_rot),
+        r_t_eff=closure.effective_tangential_restitution(params, 1.0, R),
         R=R,
         gamma=gamma,
         T_tr_eq=T_tr,
         T_rot_eq=T_rot,
         chi=pair_correlation(params.area_fraction),
         omega=omega,
-        t_c=1.0 / paper_rate,
+        t_c=t_c,
         paper_rate=paper_rate,
         slow_rate=slow,
         fast_rate=fast,
@@ -99,7 +130,7 @@ def steady_state(params: MeanFieldParams, closure: Closure | str = "paper") -> S
 
 
 def jacobian(params: MeanFieldParams, T_tr, T_rot, closure: Closure | str = "paper"):
-    """2x2 Jacobian d(dT/dt)/dT at (T_tr, T_rot) [1/time], rows (tr, rot)."""
+    """2x2 Jacobian d(dT/dt)/dT at (T_tr > 0, T_rot) [1/time], rows (tr, rot)."""
     closure = get_closure(closure)
 
     def f(y):
@@ -117,7 +148,7 @@ def linearised_rates(params: MeanFieldParams, T_tr, T_rot, closure: Closure | st
     lam_big = 0.5 * (tr + disc)  # closer to zero: the slow mode
     # det / lam_big for the other root avoids cancellation when the rates differ a lot.
     lam_small = jnp.where(lam_big != 0, det / jnp.where(lam_big != 0, lam_big, 1.0), 0.5 * (tr - disc))
-    return -lam_big, -lam_small
+    return 0.0 - lam_big, 0.0 - lam_small  # 0.0 - x: a zero rate prints as 0, not -0
 
 
 def printed_gamma(r_n, r_t):
