@@ -145,6 +145,7 @@ def impact_averaged_tangential_restitution(rule: CollisionRule):
     c = jnp.where(finite_pos, (1.0 + rtm) / (jnp.where(finite_pos, mu, 1.0) * k0), 0.0)
     small = c < 1e-4
     c_safe = jnp.where(small, 1.0, c)
-    # asinh(c)/c, with its series 1 - c^2/6 + 3 c^4/40 near c = 0 (mu -> inf).
-    ratio = jnp.where(small, 1.0 - c**2 / 6.0 + 3.0 * c**4 / 40.0, jnp.arcsinh(c_safe) / c_safe)
-    return jnp.where(mu > 0, -1.0 + (1.0 + rtm) * ratio, -1.0)
+    # asinh(c)/c - 1, with its series -c^2/6 + 3 c^4/40 near c = 0 (mu -> inf); written as
+    # r_t^m + (1 + r_t^m)(asinh(c)/c - 1) so that mu = inf returns r_t^m exactly.
+    ratio_m1 = jnp.where(small, -(c**2) / 6.0 + 3.0 * c**4 / 40.0, jnp.arcsinh(c_safe) / c_safe - 1.0)
+    return jnp.where(mu > 0, rtm + (1.0 + rtm) * ratio_m1, -1.0)
