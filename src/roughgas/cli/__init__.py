@@ -13,7 +13,7 @@ import sys
 from .._validate import ParameterError
 
 #: Subcommand modules, in the order ``roughgas --help`` lists them.
-SUBCOMMANDS = ["theory", "simulate", "scenes", "fit"]
+SUBCOMMANDS = ["theory", "simulate", "scenes", "fit", "sweep"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,278 @@
+r"""Batched parameter sweeps: the mean-field theory over grids, the simulator over scenes.
+
+``theory_grid`` evaluates, with one ``jax.vmap`` over the flattened grid of
+(r_n, r_t^m, mu) (any other MeanFieldParams field fixed or given per point), the closed-form
+steady state of the MF theory
+
+    R = T_rot^eq / T_tr^eq,  gamma = A - B R,  T_tr^eq = m (xi0^2 / (4 sqrt(pi) sigma n chi gamma))^{2/3},
+    t_c = 1 / (3 gamma omega),  slow/fast rates (eigenvalues of the linearisation),
+
+and optionally the curves T_tr(t), T_rot(t) from ``meanfield.solve`` at given times. Units as
+in ``roughgas.meanfield`` (energies, times in sigma sqrt(m / T) for T = 1).
+
+Devices: when several JAX devices are visible (GPUs, or CPU devices from
+``XLA_FLAGS=--xla_force_host_platform_device_count=K``), the batch is padded to a multiple of
+the device count and sharded along its one axis with ``jax.sharding.NamedSharding``; the
+jitted vmapped function then runs each shard on its own device. Results do not depend on the
+device count (each grid point's computation is the same; tests/test_sweep.py checks it).
+
+``simulate_batch`` runs a list of scenes with the simulator (``roughgas.simulate.run_batch``
+when the engine provides it, else one ``run`` per scene) and tabulates the measured steady
+state next to the MF prediction for each scene.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._validate import ParameterError, check_range
+from .meanfield import MeanFieldParams, get_closure, solve, steady_state
+
+__all__ = ["STEADY_COLUMNS", "theory_grid", "parse_grid", "simulate_batch", "save_heatmap", "trace_counts"]
+
+#: Steady-state quantities returned by ``theory_grid`` (see SteadyState for units).
+STEADY_COLUMNS = ("r_t_eff", "R", "gamma", "T_tr_eq", "T_rot_eq", "t_c", "slow_rate", "fast_rate")
+
+_FIELDS = {"rn": "normal_restitution", "rtm": "max_tangential_restitution", "mu": "friction",
+           "phi": "area_fraction", "xi0": "driving_amplitude", "diameter": "diameter", "mass": "mass",
+           "q": "inertia_factor"}
+
+_TRACES = {"steady": 0, "curves": 0}
+
+
+def trace_counts() -> dict:
+    """How often the sweep's compiled functions were traced (same batch shape: no retrace)."""
+    return dict(_TRACES)
+
+
+def parse_grid(text: str, name: str) -> np.ndarray:
+    """Values from 'a,b,c' (numbers or inf) or 'start:stop:num' or 'start:stop:num:log'."""
+    text = text.strip()
+    try:
+        if ":" in text:
+            parts = text.split(":")
+            if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3] != "log"):
+                raise ValueError
+            a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
+            if n < 1:
+                raise ValueError
+            if len(parts) == 4:
+                if a <= 0 or b <= 0:
+                    raise ParameterError(f"--{name} {text!r}: a log grid needs start, stop > 0")
+                return np.logspace(math.log10(a), math.log10(b), n)
+            return np.linspace(a, b, n)
+        return np.array([float(x) for x in text.split(",") if x.strip()])
+    except ValueError:
+        raise ParameterError(
+            f"--{name} {text!r}: expected a list 'a,b,c' or a range 'start:stop:num' or 'start:stop:num:log'"
+        ) from None
+
+
+def _mesh(n_devices=None):
+    devices = jax.devices()
+    if n_devices is not None:
+        check_range("n_devices", n_devices, 1, len(devices))
+        devices = devices[: int(n_devices)]
+    return devices
+
+
+def _put(tree, devices):
+    """Shard the leading axis of every leaf across devices (no-op for one device)."""
+    if len(devices) == 1:
+        return jax.device_put(tree, devices[0])
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    mesh = Mesh(np.array(devices), ("batch",))
+    return jax.device_put(tree, NamedSharding(mesh, PartitionSpec("batch")))
+
+
+@eqx.filter_jit
+def _steady_batch(params, closure):
+    _TRACES["steady"] += 1
+    ss = jax.vmap(lambda p: steady_state(p, closure))(params)
+    return {k: getattr(ss, k) for k in STEADY_COLUMNS}
+
+
+@eqx.filter_jit
+def _curves_batch(params, closure, ts, T_tr0, T_rot0):
+    _TRACES["curves"] += 1
+    c = jax.vmap(lambda p, a, b: solve(p, ts, T_tr0=a, T_rot0=b, closure=closure))(params, T_tr0, T_rot0)
+    return c.T_tr, c.T_rot
+
+
+def theory_grid(
+    normal_restitution,
+    max_tangential_restitution,
+    friction,
+    *,
+    closure="paper",
+    fixed: dict | None = None,
+    ts=None,
+    T_tr0=1.0,
+    T_rot0=0.0,
+    n_devices: int | None = None,
+) -> dict:
+    """MF steady state (and curves) on the grid r_n x r_t^m x mu.
+
+    Args:
+        normal_restitution, max_tangential_restitution, friction: 1D arrays of values (friction
+            may contain inf); the grid is their outer product, shape (n_rn, n_rtm, n_mu).
+        closure: Closure or name.
+        fixed: other MeanFieldParams fields by name (area_fraction, driving_amplitude, diameter,
+            mass, inertia_factor), scalars.
+        ts: optional sample times [time] (1D, from 0): curves T_tr(t), T_rot(t) are added with
+            shape grid + (len(ts),), started at T_tr0, T_rot0.
+        n_devices: use the first n devices (default all visible).
+    Returns a dict of numpy arrays: "rn", "rtm", "mu" (broadcast to the grid shape), the
+    STEADY_COLUMNS, optionally "T_tr", "T_rot", "t", and "devices", "wall_s".
+    """
+    axes = [np.atleast_1d(np.asarray(x, dtype=float)) for x in (normal_restitution, max_tangential_restitution, friction)]
+    for a, nm in zip(axes, ("normal_restitution", "max_tangential_restitution", "friction")):
+        if a.ndim != 1 or a.size == 0:
+            raise ParameterError(f"{nm}: expected a non-empty 1D list of values")
+    grid = np.meshgrid(*axes, indexing="ij")
+    shape = grid[0].shape
+    flat = [g.ravel() for g in grid]
+    B = flat[0].size
+    fixed = dict(fixed or {})
+    params = MeanFieldParams(flat[0], flat[1], flat[2], **fixed)  # validates every point
+    devices = _mesh(n_devices)
+    nd = len(devices)
+    pad = (-B) % nd
+    params = params.broadcast()
+    if pad:
+        # Pad with copies of the first point (valid parameters); dropped below.
+        params = jax.tree_util.tree_map(lambda x: jnp.concatenate([x, jnp.broadcast_to(x[:1], (pad,))]), params)
+    params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), params)
+    closure = get_closure(closure)
+    t0 = time.perf_counter()
+    out = _steady_batch(_put(params, devices), closure)
+    result = {k: np.asarray(v)[:B].reshape(shape) for k, v in out.items()}
+    if ts is not None:
+        ts = np.asarray(ts, dtype=float)
+        if ts.ndim != 1 or ts.size == 0 or np.any(ts < 0) or np.any(np.diff(ts) < 0):
+            raise ParameterError("ts must be a non-empty, non-decreasing 1D array of times >= 0")
+        check_range("T_tr0", T_tr0, 0.0, math.inf, low_open=True, high_open=True)
+        check_range("T_rot0", T_rot0, 0.0, math.inf, high_open=True)
+        a = np.full(B + pad, float(T_tr0))
+        b = np.full(B + pad, float(T_rot0))
+        T_tr, T_rot = _curves_batch(_put(params, devices), closure, jnp.asarray(ts), _put(jnp.asarray(a), devices),
+                                    _put(jnp.asarray(b), devices))
+        result["T_tr"] = np.asarray(T_tr)[:B].reshape(shape + (ts.size,))
+        result["T_rot"] = np.asarray(T_rot)[:B].reshape(shape + (ts.size,))
+        result["t"] = ts
+    result["wall_s"] = time.perf_counter() - t0
+    result["rn"], result["rtm"], result["mu"] = grid
+    result["devices"] = nd
+    return result
+
+
+def tidy(result: dict) -> dict:
+    """Flatten a ``theory_grid`` result into equal-length columns (one row per grid point)."""
+    cols = {k: np.asarray(result[k]).ravel() for k in ("rn", "rtm", "mu") + STEADY_COLUMNS}
+    return cols
+
+
+__all__.append("tidy")
+
+
+def save_heatmap(result: dict, path, *, quantities=("R", "T_tr_eq"), title=None):
+    """Heat maps of ``quantities`` over r_t^m (x) and mu (y, by index; inf shown as 'inf'), one
+    row per r_n value (at most 4, evenly chosen). Written atomically (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .io import save_figure_atomic
+
+    rn = result["rn"][:, 0, 0]
+    rows = np.unique(np.linspace(0, rn.size - 1, min(rn.size, 4)).round().astype(int))
+    rtm = result["rtm"][0, :, 0]
+    mu = result["mu"][0, 0, :]
+    fig, axes = plt.subplots(len(rows), len(quantities), figsize=(5 * len(quantities), 3.6 * len(rows)),
+                             squeeze=False, constrained_layout=True)
+    labels = {"R": r"$R = T_{rot}^{eq}/T_{tr}^{eq}$", "T_tr_eq": r"$T_{tr}^{eq}$", "r_t_eff": r"$\langle r_t\rangle$",
+              "gamma": r"$\gamma$", "t_c": r"$t_c$", "T_rot_eq": r"$T_{rot}^{eq}$"}
+    for i, r in enumerate(rows):
+        for j, q in enumerate(quantities):
+            ax = axes[i, j]
+            z = np.asarray(result[q][r]).T  # (mu, rtm)
+            x_edges = _edges(rtm)
+            y_edges = np.arange(mu.size + 1) - 0.5
+            m = ax.pcolormesh(x_edges, y_edges, np.ma.masked_invalid(z), shading="flat", cmap="viridis")
+            fig.colorbar(m, ax=ax, label=labels.get(q, q))
+            step = max(1, mu.size // 8)
+            ticks = list(range(0, mu.size, step))
+            if mu.size - 1 not in ticks:
+                if mu.size - 1 - ticks[-1] < max(step // 2, 2) and len(ticks) > 1:
+                    ticks.pop()
+                ticks.append(mu.size - 1)
+            ax.set_yticks(ticks)
+            ax.set_yticklabels(["inf" if np.isinf(mu[k]) else f"{mu[k]:.3g}" for k in ticks])
+            ax.set_xlabel(r"$r_t^m$")
+            ax.set_ylabel(r"$\mu$")
+            ax.set_title(f"{labels.get(q, q)} at $r_n$ = {rn[r]:g}", fontsize=9)
+    if title:
+        fig.suptitle(title)
+    try:
+        save_figure_atomic(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
+    return path
+
+
+def _edges(x):
+    x = np.asarray(x, dtype=float)
+    if x.size == 1:
+        return np.array([x[0] - 0.5, x[0] + 0.5])
+    mid = 0.5 * (x[1:] + x[:-1])
+    return np.concatenate([[2 * x[0] - mid[0]], mid, [2 * x[-1] - mid[-1]]])
+
+
+def simulate_batch(scenes, *, engine: str = "soft", closure="paper", steady_from: float = 0.5, **run_kwargs):
+    """Run scenes with a simulation engine; returns (results, table).
+
+    ``results`` are the engines' RunResults; ``table`` a dict of equal-length columns per scene:
+    name, N, rn, rtm, mu, measured steady T_tr, T_rot, R (means over t >= steady_from x
+    duration) and the MF T_tr_eq, R of ``closure``, and their ratios. Uses the engine's
+    ``run_batch(scenes)`` when it has one (the engine batches, e.g. vmaps, the scenes), else
+    ``run(scene)`` for each scene in turn.
+    """
+    import importlib
+
+    modules = {"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc"}
+    if engine not in modules:
+        raise ParameterError(f"engine = {engine!r}; allowed: {sorted(modules)}")
+    try:
+        mod = importlib.import_module(modules[engine])
+    except ModuleNotFoundError as exc:
+        raise ParameterError(f"engine {engine!r} ({modules[engine]}) is not available: {exc}") from None
+    scenes = list(scenes)
+    if hasattr(mod, "run_batch"):
+        results = list(mod.run_batch(scenes, **run_kwargs))
+    else:
+        results = [mod.run(s, **run_kwargs) for s in scenes]
+    closure = get_closure(closure)
+    table = {k: [] for k in ("name", "N", "rn", "rtm", "mu", "T_tr", "T_rot", "R", "T_tr_eq_MF", "R_MF",
+                             "T_tr_ratio", "R_ratio")}
+    for scene, res in zip(scenes, results):
+        t = np.asarray(res.t)
+        sel = t >= t[0] + steady_from * (t[-1] - t[0])
+        T_tr = float(np.mean(np.asarray(res.T_tr)[sel]))
+        T_rot = float(np.mean(np.asarray(res.T_rot)[sel]))
+        ss = steady_state(scene.meanfield_params, closure)
+        c = scene.collision
+        for k, v in (("name", scene.name), ("N", scene.particles.N), ("rn", c.normal_restitution),
+                     ("rtm", c.max_tangential_restitution), ("mu", c.friction), ("T_tr", T_tr), ("T_rot", T_rot),
+                     ("R", T_rot / T_tr), ("T_tr_eq_MF", float(ss.T_tr_eq)), ("R_MF", float(ss.R)),
+                     ("T_tr_ratio", T_tr / float(ss.T_tr_eq)),
+                     ("R_ratio", (T_rot / T_tr) / float(ss.R) if float(ss.R) > 0 else math.nan)):
+            table[k].append(v)
+    return results, table
