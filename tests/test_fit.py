@@ -1,0 +1,153 @@
+"""roughgas.fit: synthetic recovery, identifiability verdicts, error estimates, the CLI.
+
+Synthetic data come from the MF theory itself plus multiplicative Gaussian noise of known
+sigma (fixed seeds), so the fitted parameters must agree with the truth within the reported
+Gauss-Newton standard errors: a 2-sigma test fails with probability ~5% per parameter for a
+correct method, and the seeds are fixed, so a pass is a fact about this data, not luck that
+can change. Problems share shapes (3 runs x 61 samples; 1 run x 61 samples) so each compiles
+once per session.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from roughgas import ParameterError
+from roughgas import fit as F
+from roughgas.collision import CollisionRule, impact_averaged_tangential_restitution
+from roughgas.meanfield import MeanFieldParams
+
+TS = np.linspace(0.0, 15.0, 61)
+RNS = (0.3, 0.6, 0.95)
+SIGMA = 0.01  # 1% per sample: the scatter of T for N ~ 10^4 particles
+START = {"rtm": 0.0, "mu": 1.0}  # away from every truth below
+
+
+def multi_rn(rtm, mu, seed):
+    return [F.synthetic_run(MeanFieldParams(rn, rtm, mu), TS, sigma=SIGMA, seed=seed + k, name=f"rn{rn}")
+            for k, rn in enumerate(RNS)]
+
+
+def r_t_avg(rn, rtm, mu):
+    return float(impact_averaged_tangential_restitution(CollisionRule(rn, rtm, mu)))
+
+
+@pytest.fixture(scope="module")
+def recoveries():
+    truths = [(0.4, 0.2), (0.8, 0.3), (0.0, 0.1)]
+    return [(truth, F.fit(multi_rn(*truth, seed=10 * i), "rtm,mu", "paper", start=START)) for i, truth in enumerate(truths)]
+
+
+def test_joint_multi_rn_recovery_within_two_standard_errors(recoveries):
+    for (rtm, mu), res in recoveries:
+        assert res.converged, res.stop_reason
+        assert res.identifiability["identifiable"], res.identifiability["summary"]
+        se = res.standard_errors
+        assert math.isfinite(se["rtm"]) and math.isfinite(se["mu"])
+        assert abs(res.estimates["rtm"] - rtm) < 2 * se["rtm"], (rtm, res.estimates, se)
+        assert abs(res.estimates["mu"] - mu) < 2 * se["mu"], (mu, res.estimates, se)
+        # chi^2/dof of a correct model with the true sigma: 1 +- sqrt(2/dof) ~ 1 +- 0.07.
+        assert abs(res.chi2_per_dof - 1.0) < 0.25
+        # The errors are small enough to mean something (1% noise, 3 runs of 60 samples).
+        assert se["rtm"] < 0.05 and se["mu"] < 0.05
+
+
+def test_multi_rn_fit_at_mu_infinity_reports_the_bound():
+    # Truth on the boundary (mu = inf): the estimate must be the bound itself (reported inf),
+    # r_t^m recovered within 2 standard errors.
+    res = F.fit(multi_rn(0.4, math.inf, seed=99), "rtm,mu", "paper", start=START)
+    assert res.estimates["mu"] == math.inf and "mu" in res.at_bounds, res.estimates
+    assert abs(res.estimates["rtm"] - 0.4) < 2 * res.standard_errors["rtm"]
+
+
+def test_single_run_paper_closure_is_unidentified_along_constant_rt():
+    rtm, mu, rn = 0.4, 0.2, 0.95
+    run = F.synthetic_run(MeanFieldParams(rn, rtm, mu), TS, sigma=SIGMA, seed=3)
+    res = F.fit(run, "rtm,mu", "paper", start=START)
+    verdict = res.identifiability
+    assert not verdict["identifiable"]
+    assert len(verdict["unidentified"]) == 1
+    assert "constant <r_t>" in verdict["unidentified"][0]["description"]
+    # Not two precise numbers: both standard errors are infinite ...
+    assert res.standard_errors["rtm"] == math.inf and res.standard_errors["mu"] == math.inf
+    # ... but the identified combination <r_t> is recovered (within 2 of its standard errors).
+    truth = r_t_avg(rn, rtm, mu)
+    assert abs(res.r_t_eff[0] - truth) < 2 * res.r_t_eff_se[0], (res.r_t_eff, res.r_t_eff_se, truth)
+    # The paper closure's rates depend on (rtm, mu) only through <r_t>: the Fisher matrix is
+    # singular to rounding (its small eigenvalue ~1e-16 of the large one, far below 1e-12).
+    lam = sorted(verdict["eigenvalues"])
+    assert abs(lam[0]) < 1e-12 * lam[-1]
+
+
+def test_second_fit_of_the_same_shape_does_not_recompile(recoveries):
+    before = F.trace_counts()
+    res = F.fit(multi_rn(0.2, 0.5, seed=123), "rtm,mu", "paper", start=START)
+    assert F.trace_counts() == before
+    assert res.converged
+
+
+def test_stopping_rule_and_reported_iterations(recoveries):
+    for _, res in recoveries:
+        assert 0 < res.iterations < 500
+        assert res.stop_reason in ("gradient norm", "relative loss change")
+        assert math.isfinite(res.gradient_norm) and res.gradient_norm < 1e-3
+
+
+def test_estimated_log_errors_match_the_noise():
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 40.0, 801)
+    T = 2.0 * np.exp(-0.01 * t) * np.exp(0.02 * rng.standard_normal(t.size))  # drift + 2% i.i.d.
+    sigma, g = F.estimate_log_errors(t, T)
+    # 400 steady samples: the relative error of the sigma estimate is 1/sqrt(2 * 400) = 3.5%.
+    assert abs(sigma / 0.02 - 1.0) < 0.11
+    # i.i.d.: the statistical inefficiency is 1 up to the noise of the autocorrelation sums.
+    assert g < 1.3
+    # AR(1) noise with rho = 0.8 has g = (1 + rho) / (1 - rho) = 9.
+    x = np.zeros(20001)
+    for i in range(1, x.size):
+        x[i] = 0.8 * x[i - 1] + 0.6 * rng.standard_normal()  # stationary variance 1
+    t = np.arange(x.size, dtype=float)
+    sigma, g = F.estimate_log_errors(t, np.exp(0.01 * x))
+    assert abs(sigma / 0.01 - 1.0) < 0.05
+    # Truncated sums of a noisy autocorrelation: ~10% accuracy at 10^4 samples of tau ~ 5.
+    assert abs(g / 9.0 - 1.0) < 0.2
+
+
+def test_bad_input_raises_parameter_error():
+    run = F.synthetic_run(MeanFieldParams(0.95, 0.4, 0.5), TS, sigma=SIGMA, seed=1)
+    with pytest.raises(ParameterError, match="unknown free parameter"):
+        F.make_problem(run, "rtm,nope")
+    with pytest.raises(ParameterError, match="closure"):
+        F.make_problem(run, "rtm", closure="nonsense")
+    with pytest.raises(ParameterError, match="T_tr must be"):
+        F.RunData(TS, -np.ones_like(TS), np.ones_like(TS), run.params)
+
+
+def test_cli_fit_writes_json_and_plot(tmp_path, capsys):
+    from roughgas.cli import main
+    from roughgas.io import write_csv_atomic
+    from roughgas.scenes import load_scene
+
+    scene = load_scene("paper-fig3-mu0.5").replace(**{"collision.friction": 0.2})
+    run = F.synthetic_run(scene.meanfield_params, TS, sigma=SIGMA, seed=5)
+    write_csv_atomic(tmp_path / "run.csv", {"t": run.t, "T_tr": run.T_tr, "T_rot": run.T_rot})
+    # The scene beside the CSV: fixed parameters and starting values (here r_t^m = 0, mu = 1).
+    start = scene.replace(**{"collision.max_tangential_restitution": 0.0, "collision.friction": 1.0})
+    (tmp_path / "run.toml").write_text(start.to_toml())
+    out = tmp_path / "fit.json"
+    assert main(["fit", str(tmp_path / "run.csv"), "--free", "rtm,mu", "--closure", "paper", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert set(doc["estimates"]) == {"rtm", "mu"} and set(doc["standard_errors"]) == {"rtm", "mu"}
+    assert doc["data"] == [str(tmp_path / "run.csv")]
+    assert doc["iterations"] > 0 and doc["loss"] > 0
+    assert doc["identifiability"]["identifiable"] is False  # one run, paper closure
+    assert doc["standard_errors"]["rtm"] == "inf"
+    assert (tmp_path / "fit.png").stat().st_size > 1000
+    capsys.readouterr()
+    assert main(["fit", str(tmp_path / "missing.csv"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not found" in err[0]
+    assert main(["fit", str(tmp_path / "run.csv"), "--free", "rtm,zeta", "--out", str(out)]) == 2
+    assert "zeta" in capsys.readouterr().err
