@@ -19,7 +19,7 @@ def register(sub) -> None:
 
     p = sub.add_parser("sweep", help="MF steady state over a grid of (rn, rtm, mu): CSV and heat map", description=HELP)
     p.add_argument("--rn", default="0.95", help="grid of normal restitution r_n (default 0.95)")
-    p.add_argument("--rtm", default="-1:1:41", help="grid of r_t^m (default -1:1:41)")
+    p.add_argument("--rtm", default="-1:1:41", help="grid of r_t^m (default -1:1:41; write --rtm=-1:1:41 for a leading minus)")
     p.add_argument("--mu", default="0.01:100:33:log,inf",
                    help="grid of mu; a range may be followed by ',inf' (default 0.01:100:33:log,inf)")
     p.add_argument("--closure", default="paper", choices=closure_names(), help="MF closure (default paper)")
