@@ -77,6 +77,13 @@ def run(args) -> int:
             raise ParameterError(f"--t-end = {args.t_end:g} must be > 0")
         if args.samples < 2:
             raise ParameterError(f"--samples = {args.samples} must be >= 2")
+        if args.plot and not (0 < float(ss.T_tr_eq) < np.inf):
+            # T/T^eq against t/t_c is undefined without a finite steady state (it drew an
+            # empty figure): say so instead of writing a blank plot.
+            raise ParameterError(
+                "--plot draws T/T^eq against t/t_c and needs a finite steady state "
+                "(xi0 > 0 and dissipation, gamma > 0); use --out for the curves"
+            )
         ts = np.linspace(0.0, args.t_end, args.samples)
         curves = mf.solve(params, ts, T_tr0=args.T0, T_rot0=args.Trot0, closure=args.closure)
         if args.out:

@@ -72,8 +72,12 @@ def dissipation_coefficient(params: MeanFieldParams, R, closure: Closure):
     return -0.25 * dE_tr
 
 
+@eqx.filter_jit
 def steady_state(params: MeanFieldParams, closure: Closure | str = "paper") -> SteadyState:
     """Closed-form steady state, relaxation time and linearised rates of the MF theory.
+
+    Compiled once per closure and parameter shapes (``eqx.filter_jit``; a closure name is a
+    static argument), so repeated calls do not re-dispatch its many small operations.
 
     The rates are homogeneous of degree 3/2 in the temperatures, so the Jacobian at
     (T_tr^eq, R T_tr^eq) is sqrt(T_tr^eq) times the Jacobian at (1, R): the rates are
