@@ -8,6 +8,7 @@ Public namespace (curated; implementation in private modules):
     temperature_rates, steady_state, SteadyState, jacobian, linearised_rates,
         printed_gamma, two_dimensional_gamma                                     (_steady)
     solve, TemperatureCurves                                                     (_solve)
+    CoulombClosure ("coulomb"): Gaussian averages with per-collision Coulomb r_t  (_coulomb)
 """
 
 from ._params import MAX_AREA_FRACTION, MeanFieldParams, collision_frequency, pair_correlation, rate_prefactor
@@ -31,6 +32,7 @@ from ._steady import (
     two_dimensional_gamma,
 )
 from ._solve import TemperatureCurves, solve
+from ._coulomb import CoulombClosure  # registers "coulomb"
 
 __all__ = [
     "MAX_AREA_FRACTION",
@@ -55,4 +57,5 @@ __all__ = [
     "two_dimensional_gamma",
     "TemperatureCurves",
     "solve",
+    "CoulombClosure",
 ]
