@@ -1,0 +1,289 @@
+r"""The functional core of the soft-sphere engine: ``make_stepper(config) -> (init, step)``.
+
+Equations of motion of N discs (mass m, radius a, I = q m a^2) in a periodic box of side L:
+
+    m dv_i/dt = sum_j F_ij,        I dw_i/dt = sum_j a F_t,ij        (``roughgas.contact``)
+
+integrated by velocity Verlet (kick dt/2, drift dt, forces, kick dt/2), with the tangential
+spring xi of each contact integrated like a position (xi += g_ct dt with half-step velocities).
+Velocity Verlet is symplectic and second order for the conservative part (the elastic gas
+conserves energy without drift, ``test_simulate.py``) and needs one force evaluation per step;
+the dashpot uses the predicted velocity v(t + dt) ~ v(t + dt/2) + F(t) dt / (2m). With the
+onset/end corrections of ``pair_forces`` the measured restitution is second-order accurate in
+dt / t_n: |r_n - target| <= 1.4e-2 (r_n = 0.1), 3.4e-3 (0.9) at 20 steps per contact, averaged
+over collision phase -8.5e-3 and -1.0e-3; below 1e-3 for every r_n >= 0.1 at 64 steps.
+
+Driving: every ``kick_interval`` steps (interval dt_dr = kick_interval dt) each velocity gets
+dv = xi0 sqrt(dt_dr) N(0, 1) per component minus the mean kick (momentum conserved), so T_tr
+gains m xi0^2 (1 - 1/N) per unit time on average and shows a saw-tooth of relative height
+m xi0^2 dt_dr / T_tr between kicks; samples are taken right after a kick. Kicks every step would
+be exact white noise but drawing 2N normals costs ~5x a force step on CPU.
+
+State is a pytree (``State``); the static numerics (box, dt, capacities) are a hashable
+``Config``; the traced parameters that may differ between scenes of a batch are ``Params``
+(contact law and xi0). ``step`` advances one system; ``batched_step`` advances a batch with the
+neighbour-list rebuild decided once for the batch (a ``lax.cond`` outside ``vmap``, so a batch
+never pays for a rebuild on every step).
+
+Units: package default (diameter, particle mass, k_B = 1); times in the scene's time unit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from . import neighbors as nb
+from .contact import ContactLaw, pair_forces
+
+__all__ = ["Config", "Params", "State", "make_stepper", "batched_step", "kick", "observables", "energy"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Static numerics of a run (hashable; a new Config means a new compilation).
+
+    Attributes:
+        spec: the neighbour-list sizes (box, cutoff, capacities).
+        radius, mass, inertia_factor: a, m, q.
+        dt: time step [time].
+        skin: neighbour-list skin [length].
+        kick_interval: steps between driving kicks.
+        local_cells: cells per side for the local temperature (coarse-graining grid).
+    """
+
+    spec: nb.NeighborSpec
+    radius: float
+    mass: float
+    inertia_factor: float
+    dt: float
+    skin: float
+    kick_interval: int = 1
+    local_cells: int = 1
+
+    @property
+    def n(self) -> int:
+        return self.spec.n_particles
+
+    @property
+    def box(self) -> float:
+        return self.spec.box
+
+    @property
+    def inertia(self) -> float:
+        return self.inertia_factor * self.mass * self.radius**2
+
+
+class Params(eqx.Module):
+    """Traced per-scene parameters: the contact law and the driving amplitude xi0."""
+
+    law: ContactLaw
+    xi0: jnp.ndarray = eqx.field(converter=jnp.asarray)
+
+
+class State(eqx.Module):
+    """Everything that evolves (a pytree; save it to checkpoint).
+
+    Attributes:
+        position (N, 2) in [0, L); velocity (N, 2); spin (N,) about z.
+        force (N, 2), torque (N,): at the current positions (velocity Verlet).
+        pairs: the candidate-pair list; xi (P,), overlap (P,): per-pair spring and overlap
+            (contact: overlap > 0) and unclipped normal force ``trial``, carried across
+            rebuilds by pair key.
+        step: steps since the last ``reset``; collisions: new contacts since then.
+        max_overlap: largest overlap / diameter since the last ``clear_flags``.
+        overflow: some rebuild overflowed since the last ``clear_flags``.
+        rebuilds: neighbour-list rebuilds since the start.
+    """
+
+    position: jnp.ndarray
+    velocity: jnp.ndarray
+    spin: jnp.ndarray
+    force: jnp.ndarray
+    torque: jnp.ndarray
+    pairs: nb.PairList
+    xi: jnp.ndarray
+    overlap: jnp.ndarray
+    trial: jnp.ndarray
+    step: jnp.ndarray
+    collisions: jnp.ndarray
+    max_overlap: jnp.ndarray
+    overflow: jnp.ndarray
+    rebuilds: jnp.ndarray
+
+
+def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
+    """Forces at the current positions; s.velocity/s.spin are the half-step values."""
+    p = s.pairs
+    dt = cfg.dt
+    v_pred = s.velocity + s.force * (0.5 * dt / cfg.mass)
+    w_pred = s.spin + s.torque * (0.5 * dt / cfg.inertia)
+    # one gather per pair end: [x, y, vpx, vpy, wp, vhx, vhy, wh]
+    packed = jnp.concatenate([s.position, v_pred, w_pred[:, None], s.velocity, s.spin[:, None]], axis=1)
+    a = packed[p.i]
+    b = packed[p.j]
+    r_ij = nb.minimum_image(b[:, 0:2] - a[:, 0:2], cfg.box)
+    out = pair_forces(
+        params.law,
+        r_ij,
+        a[:, 2:4] - b[:, 2:4],
+        a[:, 5:7] - b[:, 5:7],
+        a[:, 7] + b[:, 7],
+        s.xi,
+        s.overlap,
+        s.trial,
+        cfg.radius,
+        dt,
+        p.valid,
+    )
+    contrib = jnp.concatenate([out.force, out.torque[:, None]], axis=1)
+    other = jnp.concatenate([-out.force, out.torque[:, None]], axis=1)
+    acc = jnp.zeros((cfg.n, 3), s.position.dtype).at[p.i].add(contrib).at[p.j].add(other)
+    new = jnp.sum(out.new_contact, dtype=s.collisions.dtype) if count else jnp.zeros((), s.collisions.dtype)
+    return eqx.tree_at(
+        lambda z: (z.force, z.torque, z.xi, z.overlap, z.trial, z.collisions, z.max_overlap),
+        s,
+        (
+            acc[:, 0:2],
+            acc[:, 2],
+            out.xi,
+            out.overlap,
+            out.normal_trial,
+            s.collisions + new,
+            jnp.maximum(s.max_overlap, jnp.max(out.overlap) / (2.0 * cfg.radius)),
+        ),
+    )
+
+
+def _half_kick(cfg: Config, s: State) -> State:
+    h = 0.5 * cfg.dt
+    return eqx.tree_at(
+        lambda z: (z.velocity, z.spin),
+        s,
+        (s.velocity + s.force * (h / cfg.mass), s.spin + s.torque * (h / cfg.inertia)),
+    )
+
+
+def _drift(cfg: Config, s: State) -> State:
+    x = s.position + s.velocity * cfg.dt
+    x = x - cfg.box * jnp.floor(x / cfg.box)
+    return eqx.tree_at(lambda z: z.position, s, x)
+
+
+def _rebuild(cfg: Config, s: State) -> State:
+    new = nb.build(cfg.spec, s.position)
+    xi, overlap, trial = nb.carry(s.pairs.key, new.key, s.xi, s.overlap, s.trial)
+    return eqx.tree_at(
+        lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.overflow, z.rebuilds),
+        s,
+        (new, xi, overlap, trial, s.overflow | new.overflow, s.rebuilds + 1),
+    )
+
+
+def _needs(cfg: Config, s: State):
+    return nb.needs_rebuild(s.pairs, s.position, cfg.box, cfg.skin)
+
+
+def make_stepper(cfg: Config):
+    """``(init, step)`` for one system (pure functions, jit them; ``cfg`` is static).
+
+    ``init(position, velocity, spin, params) -> State`` builds the pair list and forces.
+    ``step(state, params) -> State`` advances by dt (rebuilding the list when needed).
+    Under a user ``vmap`` the rebuild ``cond`` becomes a select that rebuilds every step:
+    use ``batched_step`` for batches.
+    """
+
+    def init(position, velocity, spin, params: Params) -> State:
+        position = jnp.asarray(position)
+        dtype = position.dtype
+        pairs = nb.build(cfg.spec, position)
+        p = cfg.spec.pair_capacity
+        s = State(
+            position=position,
+            velocity=jnp.asarray(velocity, dtype),
+            spin=jnp.asarray(spin, dtype),
+            force=jnp.zeros((cfg.n, 2), dtype),
+            torque=jnp.zeros((cfg.n,), dtype),
+            pairs=pairs,
+            xi=jnp.zeros((p,), dtype),
+            overlap=jnp.zeros((p,), dtype),
+            trial=jnp.zeros((p,), dtype),
+            step=jnp.zeros((), jnp.int64),
+            collisions=jnp.zeros((), jnp.int64),
+            max_overlap=jnp.zeros((), dtype),
+            overflow=pairs.overflow,
+            rebuilds=jnp.zeros((), jnp.int64),
+        )
+        return _forces(cfg, params, s, count=False)
+
+    def step(s: State, params: Params) -> State:
+        s = _drift(cfg, _half_kick(cfg, s))
+        s = jax.lax.cond(_needs(cfg, s), lambda z: _rebuild(cfg, z), lambda z: z, s)
+        s = _half_kick(cfg, _forces(cfg, params, s))
+        return eqx.tree_at(lambda z: z.step, s, s.step + 1)
+
+    return init, step
+
+
+def batched_step(cfg: Config, s: State, params: Params) -> State:
+    """One step of a batch (leading axis on every leaf of ``s`` and ``params``)."""
+    s = jax.vmap(lambda z: _drift(cfg, _half_kick(cfg, z)))(s)
+    need = jnp.any(jax.vmap(lambda z: _needs(cfg, z))(s))
+    s = jax.lax.cond(need, jax.vmap(lambda z: _rebuild(cfg, z)), lambda z: z, s)
+    s = jax.vmap(lambda z, q: _half_kick(cfg, _forces(cfg, q, z)))(s, params)
+    return eqx.tree_at(lambda z: z.step, s, s.step + 1)
+
+
+def kick(cfg: Config, s: State, params: Params, key) -> State:
+    """Driving kick: v += xi0 sqrt(kick_interval dt) (N(0,1) - mean) per component."""
+    dv = jax.random.normal(key, (cfg.n, 2), s.velocity.dtype)
+    dv = dv - jnp.mean(dv, axis=0)
+    amp = params.xi0 * jnp.sqrt(cfg.kick_interval * cfg.dt)
+    return eqx.tree_at(lambda z: z.velocity, s, s.velocity + amp * dv)
+
+
+def observables(cfg: Config, s: State) -> dict:
+    """T_tr = m <|v - V_cm|^2>/2, T_rot = I <w^2>, T_tr_local, collisions (one system).
+
+    T_tr_local: temperature relative to the local mean flow on a ``local_cells`` x
+    ``local_cells`` grid, m sum |v - u_cell|^2 / (2 (N - M)) with M the occupied cells (one
+    velocity per cell and component is spent on its mean).
+    """
+    v = s.velocity
+    m = cfg.mass
+    dv = v - jnp.mean(v, axis=0)
+    n = cfg.n
+    t_tr = 0.5 * m * jnp.sum(dv * dv) / n
+    t_rot = cfg.inertia * jnp.mean(s.spin**2)
+    lc = cfg.local_cells
+    c = jnp.clip(jnp.floor(s.position / (cfg.box / lc)).astype(jnp.int32), 0, lc - 1)
+    cid = c[:, 0] * lc + c[:, 1]
+    cnt = jnp.zeros((lc * lc,), v.dtype).at[cid].add(1.0)
+    vs = jnp.zeros((lc * lc, 2), v.dtype).at[cid].add(v)
+    u = vs / jnp.maximum(cnt, 1.0)[:, None]
+    r = v - u[cid]
+    occupied = jnp.sum(cnt > 0)
+    t_loc = 0.5 * m * jnp.sum(r * r) / jnp.maximum(n - occupied, 1)
+    return {"T_tr": t_tr, "T_rot": t_rot, "T_tr_local": t_loc, "collisions": s.collisions}
+
+
+def energy(cfg: Config, params: Params, s: State) -> dict:
+    """Kinetic (translational, rotational) and elastic energies, total momentum (one system).
+
+    Elastic: k_n delta^2 / 2 per contact plus k_t xi^2 / 2 for the tangential springs [energy].
+    """
+    p = s.pairs
+    r_ij = nb.minimum_image(s.position[p.j] - s.position[p.i], cfg.box)
+    delta = jnp.where(p.valid, 2.0 * cfg.radius - jnp.sqrt(jnp.sum(r_ij * r_ij, axis=-1)), 0.0)
+    delta = jnp.maximum(delta, 0.0)
+    law = params.law
+    e_el = 0.5 * law.normal_stiffness * jnp.sum(delta**2) + 0.5 * law.tangential_stiffness * jnp.sum(s.xi**2)
+    return {
+        "kinetic_translational": 0.5 * cfg.mass * jnp.sum(s.velocity**2),
+        "kinetic_rotational": 0.5 * cfg.inertia * jnp.sum(s.spin**2),
+        "elastic": e_el,
+        "momentum": cfg.mass * jnp.sum(s.velocity, axis=0),
+    }

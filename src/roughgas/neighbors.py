@@ -1,0 +1,216 @@
+r"""Candidate-pair list for discs in a periodic square box: cell list + Verlet skin.
+
+The list holds every pair (i < j) with centre distance below ``cutoff = diameter + skin`` at
+the time it was built, as keys ``i N + j`` sorted ascending (padding: the sentinel ``N^2``).
+If no particle has moved more than ``skin / 2`` since (minimum image), every pair now closer
+than the diameter is in the list, so contacts are never missed; ``needs_rebuild`` tests that.
+
+Building is O(N): particles are binned into an ``n_cells x n_cells`` grid of cells of side
+``box / n_cells >= cutoff`` holding at most ``cell_capacity`` particles each, and only the 9
+neighbouring cells are searched. Small boxes (fewer than 3 cells per side) use all N(N-1)/2
+pairs instead. Capacities are explicit: ``build`` never grows arrays (it runs under jit) but
+sets ``overflow`` when a cell or the pair list is full; the caller must then ``allocate``
+anew with larger capacities and repeat the work done since the last good state.
+
+The split follows jax-md's ``partition``: ``allocate`` (host, concrete values) chooses the
+static sizes, ``build`` / ``needs_rebuild`` / ``carry`` are pure and jittable.
+
+Units: lengths in the units of ``box`` (package default: particle diameters).
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._validate import ParameterError
+
+__all__ = ["NeighborSpec", "PairList", "allocate", "build", "needs_rebuild", "carry", "minimum_image"]
+
+#: Smallest centre distance a cell must accommodate when bounding its occupancy: the engine
+#: stops a run once an overlap exceeds 5% of the diameter.
+_MIN_SEPARATION = 0.95
+
+
+class NeighborSpec(eqx.Module):
+    """Static sizes of a pair list (hashable: part of the compiled function's identity).
+
+    Attributes:
+        n_particles: N.
+        box: side L of the periodic box [length].
+        cutoff: diameter + skin [length].
+        n_cells: cells per side (0: all-pairs search for small boxes).
+        cell_capacity: particles a cell may hold.
+        pair_capacity: P, pairs the list may hold.
+    """
+
+    n_particles: int = eqx.field(static=True)
+    box: float = eqx.field(static=True)
+    cutoff: float = eqx.field(static=True)
+    n_cells: int = eqx.field(static=True)
+    cell_capacity: int = eqx.field(static=True)
+    pair_capacity: int = eqx.field(static=True)
+
+
+class PairList(eqx.Module):
+    """Candidate pairs (arrays of length P) and the positions they were built from.
+
+    Attributes:
+        i, j: particle indices, i < j for real pairs, 0 for padding (int32).
+        key: i N + j, sorted ascending; padding N^2 (int64).
+        reference: positions at build time, shape (N, 2) [length].
+        n_pairs: number of real pairs found (may exceed P when overflowing).
+        overflow: a cell or the list was too small; the list is then incomplete.
+    """
+
+    i: jnp.ndarray
+    j: jnp.ndarray
+    key: jnp.ndarray
+    reference: jnp.ndarray
+    n_pairs: jnp.ndarray
+    overflow: jnp.ndarray
+
+    @property
+    def valid(self):
+        """Mask of real pairs."""
+        return self.key < self.sentinel
+
+    @property
+    def sentinel(self):
+        n = self.reference.shape[0]
+        return jnp.asarray(n, jnp.int64) * n
+
+
+def minimum_image(dr, box):
+    """dr - L round(dr / L): the periodic image nearest to zero [length]."""
+    return dr - box * jnp.round(dr / box)
+
+
+def _cell_layout(box: float, cutoff: float) -> tuple[int, float]:
+    n_cells = int(math.floor(box / cutoff))
+    return (n_cells if n_cells >= 3 else 0), (box / n_cells if n_cells >= 3 else box)
+
+
+def _cell_bound(side: float, diameter: float) -> int:
+    """Most particles a square of side ``side`` holds with centres >= 0.95 d apart.
+
+    Discs of diameter 0.95 d centred in the square lie in a square of side ``side + 0.95 d``;
+    their area fraction there cannot exceed hexagonal packing pi / (2 sqrt 3).
+    """
+    dm = _MIN_SEPARATION * diameter
+    return max(1, int(math.floor((side + dm) ** 2 / (dm * dm * math.sqrt(3.0) / 2.0))))
+
+
+def _compact(mask, i_of, j_of, n, capacity):
+    """Sorted keys of the True entries of ``mask`` (pairs i_of, j_of), padded to ``capacity``."""
+    flat = mask.ravel()
+    n_pairs = jnp.sum(flat, dtype=jnp.int32)
+    (idx,) = jnp.nonzero(flat, size=capacity, fill_value=flat.shape[0])
+    real = idx < flat.shape[0]
+    idx_c = jnp.where(real, idx, 0)
+    sentinel = jnp.asarray(n, jnp.int64) * n
+    key = jnp.where(real, i_of.ravel()[idx_c].astype(jnp.int64) * n + j_of.ravel()[idx_c], sentinel)
+    return jnp.sort(key), n_pairs
+
+
+def build(spec: NeighborSpec, position) -> PairList:
+    """All pairs with centre distance < cutoff at ``position`` (pure, jittable).
+
+    Args:
+        spec: static sizes (``allocate``).
+        position: (N, 2) positions in [0, L) [length].
+    """
+    n = spec.n_particles
+    box = spec.box
+    cut2 = spec.cutoff**2
+    if spec.n_cells == 0:
+        ii, jj = np.triu_indices(n, k=1)
+        ii = jnp.asarray(ii, jnp.int32)
+        jj = jnp.asarray(jj, jnp.int32)
+        dr = minimum_image(position[jj] - position[ii], box)
+        mask = jnp.sum(dr * dr, axis=-1) < cut2
+        key, n_pairs = _compact(mask, ii, jj, n, spec.pair_capacity)
+        cell_overflow = jnp.asarray(False)
+    else:
+        nc = spec.n_cells
+        cap = spec.cell_capacity
+        side = box / nc
+        c = jnp.clip(jnp.floor(position / side).astype(jnp.int32), 0, nc - 1)
+        cid = c[:, 0] * nc + c[:, 1]
+        order = jnp.argsort(cid).astype(jnp.int32)
+        sorted_cid = cid[order]
+        cells = jnp.arange(nc * nc, dtype=jnp.int32)
+        start = jnp.searchsorted(sorted_cid, cells, side="left").astype(jnp.int32)
+        count = jnp.searchsorted(sorted_cid, cells, side="right").astype(jnp.int32) - start
+        cell_overflow = jnp.max(count) > cap
+        slot = jnp.arange(cap, dtype=jnp.int32)
+        table = jnp.where(slot < count[:, None], order[jnp.clip(start[:, None] + slot, 0, n - 1)], n)
+        off = jnp.asarray([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)], jnp.int32)
+        nb = (c[:, None, :] + off[None]) % nc
+        cand = table[nb[..., 0] * nc + nb[..., 1]].reshape(n, 9 * cap)
+        me = jnp.arange(n, dtype=jnp.int32)[:, None]
+        real = (cand > me) & (cand < n)
+        dr = minimum_image(position[jnp.where(real, cand, 0)] - position[:, None, :], box)
+        mask = real & (jnp.sum(dr * dr, axis=-1) < cut2)
+        key, n_pairs = _compact(mask, jnp.broadcast_to(me, cand.shape), cand, n, spec.pair_capacity)
+    sentinel = jnp.asarray(n, jnp.int64) * n
+    valid = key < sentinel
+    i = jnp.where(valid, key // n, 0).astype(jnp.int32)
+    j = jnp.where(valid, key % n, 0).astype(jnp.int32)
+    overflow = cell_overflow | (n_pairs > spec.pair_capacity)
+    return PairList(i=i, j=j, key=key, reference=position, n_pairs=n_pairs, overflow=overflow)
+
+
+def needs_rebuild(pairs: PairList, position, box: float, skin: float):
+    """True when some particle moved more than skin / 2 since the list was built."""
+    d = minimum_image(position - pairs.reference, box)
+    return jnp.max(jnp.sum(d * d, axis=-1)) > (0.5 * skin) ** 2
+
+
+def carry(old_key, new_key, *history):
+    """Per-pair history (arrays aligned with ``old_key``) moved onto ``new_key``'s pairs.
+
+    Pairs are matched by key with ``searchsorted`` (both key arrays sorted); pairs new to the
+    list get zeros (False). Returns a tuple aligned with ``new_key``.
+    """
+    pos = jnp.clip(jnp.searchsorted(old_key, new_key), 0, old_key.shape[0] - 1)
+    found = old_key[pos] == new_key
+    return tuple(jnp.where(found, h[pos], jnp.zeros((), h.dtype)) for h in history)
+
+
+def allocate(position, box: float, diameter: float, skin: float, *, pair_capacity: int | None = None,
+             cell_capacity: int | None = None, min_pairs_per_particle: float = 0.0) -> tuple[NeighborSpec, PairList]:
+    """Choose capacities for ``position`` (host-side, not jittable) and build the list.
+
+    Args:
+        position: (N, 2) concrete positions [length].
+        box, diameter, skin: the box side, particle diameter and skin [length].
+        pair_capacity: P; default 1.5 x (pairs found now) + 16, at least
+            ``min_pairs_per_particle * N``.
+        cell_capacity: default the packing bound of a cell at 5% overlap (``_cell_bound``).
+
+    Returns ``(spec, pairs)``; raises ParameterError if the given capacities overflow.
+    """
+    position = jnp.asarray(position)
+    n = int(position.shape[0])
+    cutoff = float(diameter + skin)
+    n_cells, side = _cell_layout(float(box), cutoff)
+    if cell_capacity is None:
+        cell_capacity = _cell_bound(side, float(diameter)) if n_cells else n
+    max_pairs = n * (n - 1) // 2 if n_cells == 0 else n * 9 * cell_capacity
+    probe = NeighborSpec(n, float(box), cutoff, n_cells, int(cell_capacity), int(max(max_pairs, 1)))
+    found = build(probe, position)
+    if bool(found.overflow):
+        raise ParameterError(
+            f"neighbour cells overflow at allocation (cell capacity {cell_capacity}); "
+            "particles overlap far more than the contact law allows"
+        )
+    n_found = int(found.n_pairs)
+    if pair_capacity is None:
+        pair_capacity = max(int(1.5 * n_found) + 16, int(math.ceil(min_pairs_per_particle * n)))
+    spec = NeighborSpec(n, float(box), cutoff, n_cells, int(cell_capacity), int(pair_capacity))
+    return spec, jax.jit(build, static_argnums=0)(spec, position)
