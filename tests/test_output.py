@@ -113,7 +113,8 @@ def test_write_run_files(tmp_path):
     s = on_disk["steady"]
     assert abs(s["T_tr"] - float(ss.T_tr_eq)) < 5 * s["T_tr_err"] + 1e-3
     assert s["window"][0] == pytest.approx(scene.protocol.duration / 2)
-    assert s["collision_frequency"] == pytest.approx(100.0 / (scene.particles.N * 0.05))
+    # 100 pair collisions per sample interval 0.05, each counting for two particles
+    assert s["collision_frequency"] == pytest.approx(2 * 100.0 / (scene.particles.N * 0.05))
     png = (tmp_path / "run" / "temperatures.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert meta["steady"]["T_tr"] == s["T_tr"]

@@ -141,7 +141,8 @@ def measured_steady_state(result: RunResult, fraction: float = 0.5) -> dict:
     ``window`` is the time interval used, ``block_size`` the blocks (in samples) behind each
     error, ``reliable`` False where the series was too short for its correlation time.
     Also the measured collision frequency per particle over the window [1/time] when the
-    particle number is known (info["N"]).
+    particle number is known (info["N"]): nu = 2 dC / (N dt), each collision (a pair) counting
+    for both particles, the convention of the Enskog nu of the MF theory.
     """
     t = np.asarray(result.t, dtype=float)
     mask = steady_window(t, fraction)
@@ -163,7 +164,7 @@ def measured_steady_state(result: RunResult, fraction: float = 0.5) -> dict:
     coll = np.asarray(result.collisions, dtype=float)[mask]
     tw = t[mask]
     if N and tw[-1] > tw[0]:
-        out["collision_frequency"] = float((coll[-1] - coll[0]) / (N * (tw[-1] - tw[0])))
+        out["collision_frequency"] = float(2.0 * (coll[-1] - coll[0]) / (N * (tw[-1] - tw[0])))
     out["method"] = (
         "means over the window; errors by Flyvbjerg-Petersen blocking with the pyblock "
         "criterion B^3 > 2 n (s_B/s_1)^4 (Lee et al. PRE 83, 066706); R's error by the delta method on T_rot - R T_tr"
@@ -225,7 +226,8 @@ def write_run(directory, scene, result: RunResult, *, steady_fraction: float = 0
         meta.json         "scene" (the scene as a dict), "contact" (derived contact parameters),
                           engine, seed, version, wall_s, compile_s, throughput, "steady" (the
                           measured steady state over the last ``steady_fraction`` of the run,
-                          see ``measured_steady_state``), "theory" (MF steady state per closure,
+                          see ``measured_steady_state``, with the Enskog nu at the measured
+                          T_tr beside the measured one), "theory" (MF steady state per closure,
                           with the momentum-conserving driving m xi0^2 (1 - 1/N)), "info" (the
                           engine's remaining scalar facts).
         temperatures.png  T/T^eq against t/t_c: simulation and MF curves solved from the
@@ -247,6 +249,10 @@ def write_run(directory, scene, result: RunResult, *, steady_fraction: float = 0
     write_csv_atomic(directory / "temperatures.csv", columns)
 
     steady = measured_steady_state(result, steady_fraction)
+    if "collision_frequency" in steady:
+        from .meanfield import collision_frequency
+
+        steady["enskog_collision_frequency"] = float(collision_frequency(scene.meanfield_params, steady["T_tr"]))
     theory = theory_steady_states(scene)
     for ss in theory.values():
         ss["sim_over_theory"] = {"T_tr": steady["T_tr"] / ss["T_tr_eq"],
