@@ -2,9 +2,20 @@ r"""Fit mean-field parameters to measured temperature curves T_tr(t), T_rot(t).
 
 Data: one or more runs, each with sample times t_i [time] (t = 0 when driving starts), measured
 T_tr(t_i), T_rot(t_i) [energy] and the run's fixed parameters (a ``MeanFieldParams``, usually
-``Scene.meanfield_params``). The theory (``meanfield.solve`` with the chosen closure) starts at
-the run's first sample, T_tr(0) = T_tr,data(t_0), T_rot(0) = T_rot,data(t_0), and times are
-counted from t_0, unless the initial temperatures are freed (``T0``, ``Trot0``).
+``Scene.meanfield_params``). The theory (the MF equations of ``meanfield.temperature_rates`` with
+the chosen closure) starts at the run's first sample, T_tr(0) = T_tr,data(t_0),
+T_rot(0) = T_rot,data(t_0), and times are counted from t_0, unless the initial temperatures are
+freed (``T0``, ``Trot0``).
+
+Integration: the same variables as ``meanfield.solve``, y = (log T_tr, T_rot/T_tr), but with
+classical RK4 at a fixed number of steps per sample interval in a ``lax.scan`` instead of
+diffrax's adaptive solver: reverse-mode derivatives of a scan compile ~4x faster than those of
+diffrax's checkpointed while loop, and a fit compiles one such derivative per problem shape.
+The step h obeys h lambda <= 0.3 for the largest rate lambda of the data (see
+``_default_substeps``); after the fit the error is estimated by step doubling,
+(16/15) max |log T_K - log T_2K|, reported as ``integration_error``, and the fit is repeated
+with twice the steps if it exceeds 1% of the smallest per-sample error sigma
+(tests/test_fit.py checks the RK4 curves against ``meanfield.solve``).
 
 Discrepancy (the loss, a chi-square of log temperatures):
 
@@ -78,7 +89,7 @@ import numpy as np
 import optax
 
 from ._validate import ParameterError, check_range
-from .meanfield import MeanFieldParams, get_closure, solve, steady_state
+from .meanfield import MeanFieldParams, get_closure, solve, steady_state, temperature_rates
 
 __all__ = [
     "PARAMETER_NAMES",
@@ -272,6 +283,7 @@ class _Layout(NamedTuple):
 
     entries: tuple
     n_runs: int
+    substeps: int
 
     def index(self, name):
         """Per run, the coordinate index of ``name`` (a tuple of R ints), or None if fixed."""
@@ -285,6 +297,11 @@ class _Layout(NamedTuple):
 
     def labels(self):
         return [nm if r < 0 else f"{nm}[{r}]" for nm, r in self.entries]
+
+    def coordinate_labels(self):
+        """Labels of the natural coordinates: 1/(1+mu) for mu, log(xi0), log(T0), Trot0/T0."""
+        names = {"mu": "1/(1+mu)", "xi0": "log(xi0)", "T0": "log(T0)", "Trot0": "Trot0/T0"}
+        return [names.get(nm, nm) + ("" if r < 0 else f"[{r}]") for nm, r in self.entries]
 
 
 def _to_natural(name, u):
@@ -330,13 +347,44 @@ def _assemble(theta, data: _Data, layout: _Layout):
     return MeanFieldParams(**fields), T0, Trot0
 
 
-def _model_log_T(theta, data: _Data, layout: _Layout, closure):
+def _vector_field(y, params, closure):
+    """d/dt of y = (log T_tr, rho = T_rot / T_tr), as in meanfield.solve."""
+    T_tr = jnp.exp(y[0])
+    rho = y[1]
+    f_tr, f_rot = temperature_rates(params, T_tr, rho * T_tr, closure)
+    return jnp.stack([f_tr / T_tr, (f_rot - rho * f_tr) / T_tr])
+
+
+def _integrate_rk4(params, ts, T0, Trot0, closure, substeps):
+    """y = (log T_tr, T_rot/T_tr) at ts (from y(ts[0])): classical RK4, ``substeps`` equal steps
+    per sample interval, as a ``lax.scan`` (cheap to compile and to differentiate)."""
+    y0 = jnp.stack([jnp.log(T0), Trot0 / T0])
+
+    def interval(y, dt):
+        h = dt / substeps
+
+        def step(y, _):
+            k1 = _vector_field(y, params, closure)
+            k2 = _vector_field(y + 0.5 * h * k1, params, closure)
+            k3 = _vector_field(y + 0.5 * h * k2, params, closure)
+            k4 = _vector_field(y + h * k3, params, closure)
+            return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4), None
+
+        y, _ = jax.lax.scan(step, y, None, length=substeps)
+        return y, y
+
+    _, ys = jax.lax.scan(interval, y0, jnp.diff(ts))
+    return jnp.concatenate([y0[None], ys])
+
+
+def _model_log_T(theta, data: _Data, layout: _Layout, closure, substeps=None):
     """log T^MF at the data times, shape (R, S, 2)."""
     params, T0, Trot0 = _assemble(theta, data, layout)
+    k = layout.substeps if substeps is None else substeps
 
     def one(p, ts, a, b):
-        c = solve(p, ts, T_tr0=a, T_rot0=b, closure=closure)
-        return jnp.stack([jnp.log(c.T_tr), jnp.log(jnp.maximum(c.T_rot, _TINY))], axis=-1)
+        y = _integrate_rk4(p, ts, a, b, closure, k)
+        return jnp.stack([y[:, 0], y[:, 0] + jnp.log(jnp.maximum(y[:, 1], _TINY))], axis=-1)
 
     return jax.vmap(one)(params, data.ts, T0, Trot0)
 
@@ -399,11 +447,20 @@ def _evaluate(theta, data, layout, closure):
         params, _, _ = _assemble(th, data, layout)
         return jax.vmap(lambda p: closure.effective_tangential_restitution(p))(params)
 
-    model = jnp.exp(_model_log_T(theta, data, layout, closure))
-    return r, J, model, rt_eff(theta), jax.jacrev(rt_eff)(theta)
+    log_T = _model_log_T(theta, data, layout, closure)
+    # Step doubling: the RK4 error of log T is ~ (16/15) |y_K - y_2K| (fourth order).
+    log_T2 = _model_log_T(theta, data, layout, closure, 2 * layout.substeps)
+    mask = data.weights > 0
+    err = jnp.max(jnp.where(mask, jnp.abs(log_T - log_T2), 0.0)) * (16.0 / 15.0)
+    return r, J, jnp.exp(log_T), rt_eff(theta), jax.jacrev(rt_eff)(theta), err
 
 
 _residuals_jit = eqx.filter_jit(_residuals)
+
+
+@eqx.filter_jit
+def _chi2_batch(thetas, data, layout, closure):
+    return jax.vmap(lambda th: jnp.sum(_residuals(th, data, layout, closure) ** 2))(thetas)
 
 
 @dataclasses.dataclass
@@ -433,6 +490,10 @@ class Problem:
         r = _evaluate(jnp.asarray(theta, dtype=float), self.data, self.layout, self.closure)[0]
         return float(jnp.sum(r**2))
 
+    def chi2_many(self, thetas) -> np.ndarray:
+        """chi^2 at each row of ``thetas`` (K, P), one vmapped evaluation (for landscapes)."""
+        return np.asarray(_chi2_batch(jnp.asarray(thetas, dtype=float), self.data, self.layout, self.closure))
+
     @property
     def labels(self):
         return self.layout.labels()
@@ -442,7 +503,24 @@ class Problem:
         return int(np.sum(np.asarray(self.data.weights) > 0))
 
 
-def make_problem(runs, free=SHARED_BY_DEFAULT, closure="paper", shared=None, steady_from=0.5, start=None) -> Problem:
+def _default_substeps(runs) -> int:
+    """RK4 steps per sample interval: h lambda <= 0.3 for the largest rate lambda of any run,
+    lambda = max(nu(T_max), m xi0^2 / T_min) (the collision frequency bounds the relaxation
+    rates, which are nu times coefficients below 1; the driving term dominates at small T).
+    At h lambda = 0.3 the RK4 error of log T is ~1e-6 (checked by step doubling after a fit)."""
+    from .meanfield import collision_frequency
+
+    k = 2
+    for run in runs:
+        p = run.params
+        lam = max(float(collision_frequency(p, float(np.max(run.T_tr)))),
+                  float(p.mass * p.driving_amplitude**2) / float(np.min(run.T_tr)))
+        k = max(k, int(math.ceil(float(np.max(np.diff(run.t))) * lam / 0.3)))
+    return k
+
+
+def make_problem(runs, free=SHARED_BY_DEFAULT, closure="paper", shared=None, steady_from=0.5, start=None,
+                 substeps=None) -> Problem:
     """Stack runs into a Problem.
 
     Args:
@@ -456,6 +534,7 @@ def make_problem(runs, free=SHARED_BY_DEFAULT, closure="paper", shared=None, ste
             each run's own parameters (rtm, mu, rn, xi0) and data (T0, Trot0), pulled inside
             the domain (|rtm| <= 0.9, 0.05 <= 1/(1+mu) <= 0.95, 0.02 <= rn <= 0.98,
             Trot0 >= 0.05 T_tr(0)) so that no coordinate starts at a stationary bound.
+        substeps: RK4 steps per sample interval (default ``_default_substeps``).
     """
     if isinstance(runs, RunData):
         runs = [runs]
@@ -486,7 +565,10 @@ def make_problem(runs, free=SHARED_BY_DEFAULT, closure="paper", shared=None, ste
             entries.append((name, -1))
         else:
             entries.extend((name, r) for r in range(R))
-    layout = _Layout(tuple(entries), R)
+    if substeps is None:
+        substeps = _default_substeps(runs)
+    check_range("substeps", substeps, 1, 4096)
+    layout = _Layout(tuple(entries), R, int(substeps))
     free_initial = bool({"T0", "Trot0"} & set(free))
 
     S = max(run.t.size for run in runs)
@@ -578,6 +660,8 @@ class FitResult:
             log T^MF - log T_data over the weighted samples (the MF discrepancy).
         sigmas: per run (sigma_tr, g_tr, sigma_rot, g_rot) used in the weights.
         wall_s: seconds for the whole fit (including compilation on a first call).
+        integration_error, substeps: step-doubling estimate of the RK4 error of log T at the
+            estimate, and the RK4 steps per sample interval used.
     """
 
     estimates: dict
@@ -601,6 +685,8 @@ class FitResult:
     closure: str
     free: list
     wall_s: float
+    integration_error: float = 0.0
+    substeps: int = 0
     problem: Problem = dataclasses.field(repr=False, default=None)
 
     def as_dict(self) -> dict:
@@ -625,6 +711,8 @@ class FitResult:
                 "log_errors": [dict(zip(("sigma_tr", "g_tr", "sigma_rot", "g_rot"), s)) for s in self.sigmas],
             },
             "coordinates": {"labels": self.labels, "theta": self.theta, "covariance": self.covariance},
+            "integrator": {"method": "RK4", "substeps_per_sample": self.substeps,
+                           "max_error_log_T": self.integration_error},
             "wall_s": self.wall_s,
         }
 
@@ -726,12 +814,21 @@ def fit(
     Returns a FitResult. Raises ParameterError on bad input (unknown names, bad data).
     """
     t_start = time.perf_counter()
-    problem = make_problem(runs, free, closure, shared, steady_from, start)
     check_range("max_iter", max_iter, 1, math.inf, high_open=True)
-    u, _, gnorm, iters, reason = _optimize(
-        jnp.asarray(problem.u0), problem.data, problem.layout, problem.closure, float(gtol), float(ftol), int(max_iter)
-    )
-    theta = problem.theta_of_u(u)
+    substeps = None
+    for _attempt in range(4):
+        problem = make_problem(runs, free, closure, shared, steady_from, start, substeps)
+        u, _, gnorm, iters, reason = _optimize(
+            jnp.asarray(problem.u0), problem.data, problem.layout, problem.closure, float(gtol), float(ftol),
+            int(max_iter),
+        )
+        theta = problem.theta_of_u(u)
+        integration_error = float(_evaluate(jnp.asarray(theta), problem.data, problem.layout, problem.closure)[5])
+        # The integrator's error must be negligible against the data's (1% of the smallest sigma).
+        min_sigma = min(min(s[0], s[2]) for s in problem.sigmas)
+        if integration_error <= 0.01 * min_sigma:
+            break
+        substeps = 2 * problem.layout.substeps
     layout = problem.layout
     labels = layout.labels()
     chi2 = problem.chi2(theta)
@@ -753,7 +850,7 @@ def fit(
             at_bounds.append(labels[j])
 
     out = _evaluate(jnp.asarray(theta), problem.data, layout, problem.closure)
-    r, J, _, rt_eff, grad_rt = (np.asarray(x) for x in out)
+    r, J, _, rt_eff, grad_rt, _ = (np.asarray(x) for x in out)
     chi2 = float(np.sum(r**2))
     w = np.asarray(problem.data.weights)
     g_arr = np.array([(s[1], s[3]) for s in problem.sigmas])  # (R, 2) inefficiencies
@@ -762,7 +859,7 @@ def fit(
     interior = [j for j in range(P) if labels[j] not in at_bounds]
     dof = max(n_eff - len(interior), 1.0)
     inflation = max(1.0, chi2 / dof)
-    verdict, cov, se_theta, rt_se = _identifiability(J, grad_rt, labels, interior, inflation)
+    verdict, cov, se_theta, rt_se = _identifiability(J, grad_rt, layout.coordinate_labels(), interior, inflation)
     verdict["at_bounds"] = at_bounds
     for j in range(P):
         if j not in interior:
@@ -821,6 +918,8 @@ def fit(
         closure=problem.closure.name,
         free=[nm for nm in dict.fromkeys(nm for nm, _ in layout.entries)],
         wall_s=time.perf_counter() - t_start,
+        integration_error=integration_error,
+        substeps=layout.substeps,
         problem=problem,
     )
 
