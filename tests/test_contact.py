@@ -74,7 +74,7 @@ def _make_collider():
     dt = T_N / STEPS
     pos0 = jnp.asarray([[4.0, 5.0], [5.0, 5.0]])
     spec, _ = nb.allocate(pos0, BOX, 1.0, 0.2, pair_capacity=4)
-    cfg = ig.Config(spec, 0.5, 1.0, 0.4, dt, 0.2)
+    cfg = ig.Config(spec, 0.5, 1.0, 0.4, 0.2)
     init, step = ig.make_stepper(cfg)
     n_steps = 3 + STEPS + STEPS // 2 + 3
 
@@ -103,7 +103,7 @@ def _make_collider():
         x1 = np.array([4.0, 5.0])
         x2 = x1 + np.array([1.0, 0.0]) + g * tau
         vel = np.array([0.5 * g, -0.5 * g])
-        s, n_end = run(jnp.asarray([x1, x2]), jnp.asarray(vel), jnp.zeros(2), ig.Params(law, 0.0))
+        s, n_end = run(jnp.asarray([x1, x2]), jnp.asarray(vel), jnp.zeros(2), ig.Params(law, 0.0, dt, dt))
         na = np.array([1.0, 0.0]) + np.asarray(n_end)
         na /= np.linalg.norm(na)
         ta = np.array([-na[1], na[0]])

@@ -49,9 +49,7 @@ class Config:
     Attributes:
         spec: the neighbour-list sizes (box, cutoff, capacities).
         radius, mass, inertia_factor: a, m, q.
-        dt: time step [time].
         skin: neighbour-list skin [length].
-        kick_interval: steps between driving kicks.
         local_cells: cells per side for the local temperature (coarse-graining grid).
     """
 
@@ -59,9 +57,7 @@ class Config:
     radius: float
     mass: float
     inertia_factor: float
-    dt: float
     skin: float
-    kick_interval: int = 1
     local_cells: int = 1
 
     @property
@@ -78,10 +74,19 @@ class Config:
 
 
 class Params(eqx.Module):
-    """Traced per-scene parameters: the contact law and the driving amplitude xi0."""
+    """Traced per-scene parameters (a new value never recompiles).
+
+    Attributes:
+        law: the contact law.
+        xi0: driving amplitude [velocity / sqrt(time)].
+        dt: time step [time] (equal across a batch: the batch steps in lockstep).
+        kick_dt: time between driving kicks, dt_dr = kick_interval dt [time].
+    """
 
     law: ContactLaw
     xi0: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    dt: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    kick_dt: jnp.ndarray = eqx.field(converter=jnp.asarray)
 
 
 class State(eqx.Module):
@@ -118,7 +123,7 @@ class State(eqx.Module):
 def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
     """Forces at the current positions; s.velocity/s.spin are the half-step values."""
     p = s.pairs
-    dt = cfg.dt
+    dt = params.dt
     v_pred = s.velocity + s.force * (0.5 * dt / cfg.mass)
     w_pred = s.spin + s.torque * (0.5 * dt / cfg.inertia)
     # one gather per pair end: [x, y, vpx, vpy, wp, vhx, vhy, wh]
@@ -141,7 +146,9 @@ def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
     )
     contrib = jnp.concatenate([out.force, out.torque[:, None]], axis=1)
     other = jnp.concatenate([-out.force, out.torque[:, None]], axis=1)
-    acc = jnp.zeros((cfg.n, 3), s.position.dtype).at[p.i].add(contrib).at[p.j].add(other)
+    # keys are sorted, so p.i is sorted (padding i = N - 1); XLA's sorted scatter is ~2.5x
+    # faster on CPU. Padding rows add exact zeros.
+    acc = jnp.zeros((cfg.n, 3), s.position.dtype).at[p.i].add(contrib, indices_are_sorted=True).at[p.j].add(other)
     new = jnp.sum(out.new_contact, dtype=s.collisions.dtype) if count else jnp.zeros((), s.collisions.dtype)
     return eqx.tree_at(
         lambda z: (z.force, z.torque, z.xi, z.overlap, z.trial, z.collisions, z.max_overlap),
@@ -158,8 +165,8 @@ def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
     )
 
 
-def _half_kick(cfg: Config, s: State) -> State:
-    h = 0.5 * cfg.dt
+def _half_kick(cfg: Config, s: State, dt) -> State:
+    h = 0.5 * dt
     return eqx.tree_at(
         lambda z: (z.velocity, z.spin),
         s,
@@ -167,8 +174,8 @@ def _half_kick(cfg: Config, s: State) -> State:
     )
 
 
-def _drift(cfg: Config, s: State) -> State:
-    x = s.position + s.velocity * cfg.dt
+def _drift(cfg: Config, s: State, dt) -> State:
+    x = s.position + s.velocity * dt
     x = x - cfg.box * jnp.floor(x / cfg.box)
     return eqx.tree_at(lambda z: z.position, s, x)
 
@@ -220,9 +227,9 @@ def make_stepper(cfg: Config):
         return _forces(cfg, params, s, count=False)
 
     def step(s: State, params: Params) -> State:
-        s = _drift(cfg, _half_kick(cfg, s))
+        s = _drift(cfg, _half_kick(cfg, s, params.dt), params.dt)
         s = jax.lax.cond(_needs(cfg, s), lambda z: _rebuild(cfg, z), lambda z: z, s)
-        s = _half_kick(cfg, _forces(cfg, params, s))
+        s = _half_kick(cfg, _forces(cfg, params, s), params.dt)
         return eqx.tree_at(lambda z: z.step, s, s.step + 1)
 
     return init, step
@@ -230,18 +237,18 @@ def make_stepper(cfg: Config):
 
 def batched_step(cfg: Config, s: State, params: Params) -> State:
     """One step of a batch (leading axis on every leaf of ``s`` and ``params``)."""
-    s = jax.vmap(lambda z: _drift(cfg, _half_kick(cfg, z)))(s)
+    s = jax.vmap(lambda z, q: _drift(cfg, _half_kick(cfg, z, q.dt), q.dt))(s, params)
     need = jnp.any(jax.vmap(lambda z: _needs(cfg, z))(s))
     s = jax.lax.cond(need, jax.vmap(lambda z: _rebuild(cfg, z)), lambda z: z, s)
-    s = jax.vmap(lambda z, q: _half_kick(cfg, _forces(cfg, q, z)))(s, params)
+    s = jax.vmap(lambda z, q: _half_kick(cfg, _forces(cfg, q, z), q.dt))(s, params)
     return eqx.tree_at(lambda z: z.step, s, s.step + 1)
 
 
 def kick(cfg: Config, s: State, params: Params, key) -> State:
-    """Driving kick: v += xi0 sqrt(kick_interval dt) (N(0,1) - mean) per component."""
+    """Driving kick: v += xi0 sqrt(dt_dr) (N(0,1) - mean) per component (dt_dr = params.kick_dt)."""
     dv = jax.random.normal(key, (cfg.n, 2), s.velocity.dtype)
     dv = dv - jnp.mean(dv, axis=0)
-    amp = params.xi0 * jnp.sqrt(cfg.kick_interval * cfg.dt)
+    amp = params.xi0 * jnp.sqrt(params.kick_dt)
     return eqx.tree_at(lambda z: z.velocity, s, s.velocity + amp * dv)
 
 

@@ -6,8 +6,8 @@ If no particle has moved more than ``skin / 2`` since (minimum image), every pai
 than the diameter is in the list, so contacts are never missed; ``needs_rebuild`` tests that.
 
 Building is O(N): particles are binned into an ``n_cells x n_cells`` grid of cells of side
-``box / n_cells >= cutoff`` holding at most ``cell_capacity`` particles each, and only the 9
-neighbouring cells are searched. Small boxes (fewer than 3 cells per side) use all N(N-1)/2
+``box / n_cells >= cutoff`` holding at most ``cell_capacity`` particles each, and only a
+half shell of neighbouring cells (own + 4 of 8) is searched. Small boxes (fewer than 3 cells per side) use all N(N-1)/2
 pairs instead. Capacities are explicit: ``build`` never grows arrays (it runs under jit) but
 sets ``overflow`` when a cell or the pair list is full; the caller must then ``allocate``
 anew with larger capacities and repeat the work done since the last good state.
@@ -60,7 +60,7 @@ class PairList(eqx.Module):
     """Candidate pairs (arrays of length P) and the positions they were built from.
 
     Attributes:
-        i, j: particle indices, i < j for real pairs, 0 for padding (int32).
+        i, j: particle indices, i < j for real pairs, N - 1 for padding (int32); i is sorted.
         key: i N + j, sorted ascending; padding N^2 (int64).
         reference: positions at build time, shape (N, 2) [length].
         n_pairs: number of real pairs found (may exceed P when overflowing).
@@ -149,18 +149,24 @@ def build(spec: NeighborSpec, position) -> PairList:
         cell_overflow = jnp.max(count) > cap
         slot = jnp.arange(cap, dtype=jnp.int32)
         table = jnp.where(slot < count[:, None], order[jnp.clip(start[:, None] + slot, 0, n - 1)], n)
-        off = jnp.asarray([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)], jnp.int32)
-        nb = (c[:, None, :] + off[None]) % nc
-        cand = table[nb[..., 0] * nc + nb[..., 1]].reshape(n, 9 * cap)
+        # half-shell stencil: the own cell (pairs j > i) and 4 of the 8 neighbours, so every
+        # pair of distinct cells is searched once (distinct for n_cells >= 3)
+        off = jnp.asarray([(0, 0), (1, -1), (1, 0), (1, 1), (0, 1)], jnp.int32)
+        nb_ = (c[:, None, :] + off[None]) % nc
+        cand = table[nb_[..., 0] * nc + nb_[..., 1]].reshape(n, 5 * cap)
         me = jnp.arange(n, dtype=jnp.int32)[:, None]
-        real = (cand > me) & (cand < n)
+        own = (jnp.arange(5 * cap) < cap)[None, :]
+        real = (cand < n) & jnp.where(own, cand > me, True)
         dr = minimum_image(position[jnp.where(real, cand, 0)] - position[:, None, :], box)
         mask = real & (jnp.sum(dr * dr, axis=-1) < cut2)
-        key, n_pairs = _compact(mask, jnp.broadcast_to(me, cand.shape), cand, n, spec.pair_capacity)
+        lo = jnp.minimum(me, cand)
+        hi = jnp.maximum(me, cand)
+        key, n_pairs = _compact(mask, lo, hi, n, spec.pair_capacity)
     sentinel = jnp.asarray(n, jnp.int64) * n
     valid = key < sentinel
-    i = jnp.where(valid, key // n, 0).astype(jnp.int32)
-    j = jnp.where(valid, key % n, 0).astype(jnp.int32)
+    # padding points at particle N-1 so that i stays sorted (keys are) for sorted scatters
+    i = jnp.where(valid, key // n, n - 1).astype(jnp.int32)
+    j = jnp.where(valid, key % n, n - 1).astype(jnp.int32)
     overflow = cell_overflow | (n_pairs > spec.pair_capacity)
     return PairList(i=i, j=j, key=key, reference=position, n_pairs=n_pairs, overflow=overflow)
 
@@ -201,9 +207,9 @@ def allocate(position, box: float, diameter: float, skin: float, *, pair_capacit
     n_cells, side = _cell_layout(float(box), cutoff)
     if cell_capacity is None:
         cell_capacity = _cell_bound(side, float(diameter)) if n_cells else n
-    max_pairs = n * (n - 1) // 2 if n_cells == 0 else n * 9 * cell_capacity
+    max_pairs = n * (n - 1) // 2 if n_cells == 0 else n * 5 * cell_capacity
     probe = NeighborSpec(n, float(box), cutoff, n_cells, int(cell_capacity), int(max(max_pairs, 1)))
-    found = build(probe, position)
+    found = _jit_build(probe, position)
     if bool(found.overflow):
         raise ParameterError(
             f"neighbour cells overflow at allocation (cell capacity {cell_capacity}); "
@@ -213,4 +219,7 @@ def allocate(position, box: float, diameter: float, skin: float, *, pair_capacit
     if pair_capacity is None:
         pair_capacity = max(int(1.5 * n_found) + 16, int(math.ceil(min_pairs_per_particle * n)))
     spec = NeighborSpec(n, float(box), cutoff, n_cells, int(cell_capacity), int(pair_capacity))
-    return spec, jax.jit(build, static_argnums=0)(spec, position)
+    return spec, _jit_build(spec, position)
+
+
+_jit_build = jax.jit(build, static_argnums=0)
