@@ -9,7 +9,14 @@ from scipy.signal import lfilter
 
 from roughgas import meanfield as mf
 from roughgas.io import read_csv
-from roughgas.output import RunResult, blocked_mean, blocked_ratio, driven_meanfield_params, write_run
+from roughgas.output import (
+    RunResult,
+    autocorrelation_time,
+    blocked_mean,
+    blocked_ratio,
+    driven_meanfield_params,
+    write_run,
+)
 from roughgas.scenes import load_scene
 
 
@@ -44,6 +51,32 @@ def test_blocking_error_matches_ar1_variance_of_mean():
     assert all(e.reliable for e in ests)
     naive = np.mean(np.var(x, axis=1, ddof=1) / n)
     assert naive / exact < 0.1  # the test can tell a correlated estimate from a naive one
+
+
+def test_autocorrelation_time_of_ar1():
+    # tau_int = (1 + a) / (2 (1 - a)) = 4.5 samples for a = 0.8. Sokal's window W >= 5 tau cuts
+    # the tail sum a^W/(1-a) at relative bias a^23 ~ 0.6%; the statistical error of tau from
+    # 2^16 samples is ~ sqrt(2 (2W+1) / n) ~ 4% (Sokal). Tolerance 12% = 3 sigma.
+    x = ar1(np.random.default_rng(5), 0.8, (2**16,))
+    assert autocorrelation_time(x) == pytest.approx(4.5, rel=0.12)
+
+
+def test_short_series_fall_back_to_autocorrelation_time():
+    # n = 64 samples with 2 tau_int = 9: (nearly always) no blocking level qualifies and the
+    # error comes from tau_int. Against the exact variance of the mean over 400 series the
+    # estimate is still biased low for so short a series (the window truncates a noisy
+    # autocorrelation of a series only ~7 correlation times long): measured 0.62-0.68 over
+    # seeds, statistical error of the 400-series mean ~4%; the naive error would give 0.11 (1/9).
+    # Accept 0.5..1.1; such series are flagged unreliable (n < 50 tau_int).
+    rng = np.random.default_rng(6)
+    a, n = 0.8, 64
+    x = ar1(rng, a, (400, n))
+    ests = [blocked_mean(row) for row in x]
+    fallback = [e for e in ests if e.block_size == 0]
+    assert len(fallback) > 0.8 * len(ests)
+    assert np.mean([e.reliable for e in fallback]) < 0.1  # tau_int is rarely estimated below n / 50
+    ratio = np.mean([e.err**2 for e in ests]) / ar1_var_of_mean(a, n)
+    assert 0.5 < ratio < 1.1, ratio
 
 
 def test_blocking_white_noise_is_the_naive_error():

@@ -44,12 +44,12 @@ class MeanEstimate:
 
     Attributes:
         mean: sample mean of the series.
-        err: standard error of the mean from blocking (see ``blocked_mean``).
-        block_size: samples per block at the chosen blocking level.
-        blocks: number of blocks at that level.
-        reliable: False if no level met the plateau criterion (too short a series for its
-            correlation time); ``err`` is then the error at the coarsest level with at least
-            ``MIN_BLOCKS`` blocks, a lower bound rather than an estimate.
+        err: standard error of the mean (see ``blocked_mean``).
+        block_size: samples per block at the chosen blocking level (0 when the error comes
+            from the autocorrelation fallback).
+        blocks: number of blocks at that level (independent samples n / (2 tau_int) for the fallback).
+        reliable: False if the series is too short for its correlation time: no blocking level
+            met the plateau criterion and the autocorrelation estimate has n < 50 tau_int.
     """
 
     mean: float
@@ -61,6 +61,28 @@ class MeanEstimate:
 
 #: Fewest blocks a blocking level may have (fewer give an error of the error above 1/sqrt(2*7) ~ 27%).
 MIN_BLOCKS = 8
+#: Sokal's window constant: sum the autocorrelation up to the first lag W >= C tau_int(W).
+SOKAL_WINDOW = 5.0
+
+
+def autocorrelation_time(x) -> float:
+    r"""Integrated autocorrelation time tau_int [samples] with Sokal's automatic window.
+
+    tau_int(W) = 1/2 + sum_{t=1}^{W} rho(t), rho the normalised autocovariance (by FFT), at the
+    smallest W with W >= 5 tau_int(W) (Sokal, "Monte Carlo methods in statistical mechanics",
+    1996). Then var(mean) = sigma^2 2 tau_int / n. A constant series gives 0.5.
+    """
+    x = np.asarray(x, dtype=float).ravel()
+    n = x.size
+    xc = x - x.mean()
+    f = np.fft.rfft(xc, 2 * n)
+    acov = np.fft.irfft(f * np.conj(f))[:n] / n
+    if acov[0] <= 0.0:
+        return 0.5
+    tau = 0.5 + np.cumsum(acov[1:] / acov[0])
+    w = np.arange(1, n)
+    ok = w >= SOKAL_WINDOW * tau
+    return float(tau[np.argmax(ok)]) if ok.any() else float(tau[-1])
 
 
 def blocked_mean(x) -> MeanEstimate:
@@ -80,8 +102,9 @@ def blocked_mean(x) -> MeanEstimate:
 
     i.e. B large against (s_k / s_0)^2 ~ 2 tau_int (so the bias, relative ~ 2 tau_int / B, is
     small) with as many blocks as possible left (so the error of the error, ~ 1/sqrt(2 n_k), is
-    small). Returns a MeanEstimate; a series with fewer than 2 MIN_BLOCKS samples, or no
-    variance, gets err from the level-0 formula.
+    small). A series too short for any level to qualify (typically n < ~100 tau_int) gets
+    err = s_0 sqrt(2 tau_int) from ``autocorrelation_time`` instead, flagged ``reliable`` only
+    if n >= 50 tau_int.
     """
     x = np.asarray(x, dtype=float).ravel()
     n = x.size
@@ -107,9 +130,10 @@ def blocked_mean(x) -> MeanEstimate:
     for size, nb, se in levels:
         if nb >= MIN_BLOCKS and size**3 > 2.0 * n * (se / s0) ** 4:
             return MeanEstimate(mean, se, size, nb, True)
-    usable = [lv for lv in levels if lv[1] >= MIN_BLOCKS] or levels[:1]
-    size, nb, se = usable[-1]
-    return MeanEstimate(mean, se, size, nb, False)
+    # E[sample variance] = sigma^2 (1 - 2 tau_int / n) for a correlated series: undo that bias.
+    tau = max(autocorrelation_time(x), 0.5)
+    var_of_mean = s0**2 * 2.0 * tau / max(1.0 - 2.0 * tau / n, 0.5)
+    return MeanEstimate(mean, math.sqrt(var_of_mean), 0, int(n / (2.0 * tau)), n >= 50.0 * tau)
 
 
 def blocked_ratio(num, den) -> MeanEstimate:
@@ -134,14 +158,14 @@ def steady_window(t, fraction: float = 0.5) -> np.ndarray:
     return t >= start
 
 
-def measured_steady_state(result: RunResult, fraction: float = 0.5) -> dict:
+def measured_steady_state(result: RunResult, fraction: float = 0.5, N: int | None = None) -> dict:
     """Steady T_tr, T_rot, R = T_rot/T_tr (and T_tr_local if recorded) over the run's last ``fraction``.
 
     Each value X comes with X_err (blocking error, one standard deviation, see ``blocked_mean``);
     ``window`` is the time interval used, ``block_size`` the blocks (in samples) behind each
     error, ``reliable`` False where the series was too short for its correlation time.
     Also the measured collision frequency per particle over the window [1/time] when the
-    particle number is known (info["N"]): nu = 2 dC / (N dt), each collision (a pair) counting
+    particle number is known (``N``, else info["N"]): nu = 2 dC / (N dt), each collision (a pair) counting
     for both particles, the convention of the Enskog nu of the MF theory.
     """
     t = np.asarray(result.t, dtype=float)
@@ -160,14 +184,16 @@ def measured_steady_state(result: RunResult, fraction: float = 0.5) -> dict:
         out[f"{k}_err"] = e.err
     out["block_size"] = {k: e.block_size for k, e in est.items()}
     out["reliable"] = all(e.reliable for e in est.values())
-    N = result.info.get("N")
+    N = N or result.info.get("N")
     coll = np.asarray(result.collisions, dtype=float)[mask]
     tw = t[mask]
     if N and tw[-1] > tw[0]:
         out["collision_frequency"] = float(2.0 * (coll[-1] - coll[0]) / (N * (tw[-1] - tw[0])))
     out["method"] = (
         "means over the window; errors by Flyvbjerg-Petersen blocking with the pyblock "
-        "criterion B^3 > 2 n (s_B/s_1)^4 (Lee et al. PRE 83, 066706); R's error by the delta method on T_rot - R T_tr"
+        "criterion B^3 > 2 n (s_B/s_1)^4 (Lee et al. PRE 83, 066706), or where no level qualifies "
+        "(block_size 0) sd sqrt(2 tau_int / n) with Sokal's windowed tau_int; R's error by the delta "
+        "method on T_rot - R T_tr"
     )
     return out
 
@@ -177,7 +203,8 @@ def measured_steady_state(result: RunResult, fraction: float = 0.5) -> dict:
 # --------------------------------------------------------------------------------------------
 
 #: info keys that describe the contact law and time step (copied to meta.json "contact").
-CONTACT_KEYS = ("dt", "steps", "t_n", "k_n", "gamma_n", "k_t", "contact_time", "steps_per_contact",
+CONTACT_KEYS = ("dt", "steps", "t_n", "k_n", "gamma_n", "k_t", "mu", "damping_ratio", "contact_time", "steps_per_contact",
+                "kick_interval_steps", "skin",
                 "contact_time_over_mean_free_time")
 
 #: info keys copied to the top level of meta.json.
@@ -248,7 +275,7 @@ def write_run(directory, scene, result: RunResult, *, steady_fraction: float = 0
         columns["T_tr_local"] = observables["T_tr_local"]
     write_csv_atomic(directory / "temperatures.csv", columns)
 
-    steady = measured_steady_state(result, steady_fraction)
+    steady = measured_steady_state(result, steady_fraction, N=scene.particles.N)
     if "collision_frequency" in steady:
         from .meanfield import collision_frequency
 
