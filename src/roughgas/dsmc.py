@@ -16,8 +16,9 @@ Verlet-Levesque contact value). Given a collision, the impact parameter b = sin(
 is uniform on (-1, 1).
 
 Step (time step dt, no-time-counter scheme with a state-dependent majorant):
-  1. g_max = 2 max_i |v_i| bounds every |v_i - v_j|; dt = f / (c g_max), c = 2 n sigma chi
-     (times ``dt_factor`` <= 1 if given),
+  1. g_max = 2 max_i |v_i| bounds every |v_i - v_j|; dt = k f / (c g_max), c = 2 n sigma chi,
+     k = ``dt_factor`` (default ``DEFAULT_DT_FACTOR`` = 0.5: at k = 1 the fastest particles,
+     which collide with probability ~k per step but at most once, bias T_tr by ~1%),
      f = 2 floor(N/2) / N (the fraction of particles tested per step); the last step of a
      sample interval is shortened to land on the sample time.
   2. Pairing: the particles are split into halves A, B (an odd N leaves out one particle
@@ -26,7 +27,7 @@ Step (time step dt, no-time-counter scheme with a state-dependent majorant):
      pair with probability 2/N; A and B are re-mixed by a random rotation of the whole array
      every sample interval. (Pairs never straddle the halves within a step; both halves are
      samples of the same distribution, so the collision integral is unchanged.)
-  3. Each pair collides with probability P = c |g| dt / f <= 1 (one uniform U: collide if
+  3. Each pair collides with probability P = c |g| dt / f <= k (one uniform U: collide if
      U < P, and then b = 2 U / P - 1 is the impact parameter, uniform given acceptance).
   4. Driving: v_i += xi0 sqrt(dt) (z_i - mean z), z_i ~ N(0, 1) per component (Box-Muller).
      Momentum is conserved; the energy input is m xi0^2 (1 - 1/N) per particle per time.
@@ -74,7 +75,12 @@ from .collision import CollisionRule, collide
 from .meanfield import pair_correlation
 from .output import RunResult
 
-__all__ = ["run", "run_batch", "DSMCState", "trace_count", "CHECKPOINT_NAME"]
+__all__ = ["run", "run_batch", "DSMCState", "trace_count", "CHECKPOINT_NAME", "DEFAULT_DT_FACTOR"]
+
+#: dt = DEFAULT_DT_FACTOR x the majorant limit f / (c g_max). Measured (8 seeds x 90 time
+#: units, N = 2000, paper Fig. 1/2 sets at r_t^m = 0.4): at factor 1 the steady T_tr is 0.7-1.0%
+#: low and R 0.9% high; factors 0.5 and 0.25 agree within 0.1% (T_tr) and 0.3% (R).
+DEFAULT_DT_FACTOR = 0.5
 
 #: file name of the checkpoint written into ``checkpoint_dir``.
 CHECKPOINT_NAME = "dsmc_checkpoint.npz"
@@ -244,7 +250,7 @@ def _step(state: DSMCState, consts: _Consts, remaining):
     # float32: 24-bit uniforms, |z| < 5.9; the kick is added in the state's precision)
     u1, u2 = _uniform_pairs32(consts.base, rng_first + np.uint64(4 + half), M)
     z1, z2 = _normals(u1, u2)
-    z = jnp.stack([z1, z2], axis=-1)
+    z = jnp.stack([z1, z2], axis=-1).astype(dtype)  # mean removed in the state's precision
     if ghost is not None:
         z = jnp.where((jnp.arange(M) == ghost)[:, None], 0.0, z)
         z = z - jnp.sum(z, axis=0) / N
@@ -252,7 +258,7 @@ def _step(state: DSMCState, consts: _Consts, remaining):
     else:
         z = z - jnp.mean(z, axis=0)
     amp = consts.xi0 * jnp.sqrt(dt)
-    v = v + amp.astype(dtype) * z.astype(dtype)
+    v = v + amp.astype(dtype) * z
 
     new = DSMCState(v, w, state.step + np.uint64(1), state.collisions + jnp.sum(accept, dtype=jnp.int64), dt, ghost)
     return new, dt
@@ -411,7 +417,7 @@ def _save_checkpoint(path: Path, payload: dict) -> None:
 
 
 def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, resume: bool = False,
-              dt_factor: float = 1.0) -> list[RunResult]:
+              dt_factor: float = DEFAULT_DT_FACTOR) -> list[RunResult]:
     """Run several scenes with the same N (and number of samples) as one vmapped computation.
 
     Returns one ``RunResult`` per scene (see ``run``). Scenes may differ in every physical
@@ -433,7 +439,9 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
     def prep(x):
         return x if batched else jax.tree_util.tree_map(lambda a: a[0], x)
 
-    consts_eq = prep(_stack([_consts(s, equilibrate=True, dt_factor=dt_factor) for s in scenes]))
+    # elastic smooth equilibration keeps a Maxwellian stationary at any dt (|g| is conserved by
+    # each collision: detailed balance), so it runs at the majorant limit
+    consts_eq = prep(_stack([_consts(s, equilibrate=True, dt_factor=1.0) for s in scenes]))
     consts_run = prep(_stack([_consts(s, equilibrate=False, dt_factor=dt_factor) for s in scenes]))
     state = prep(_stack([_initial_state(s) for s in scenes]))
 
@@ -462,7 +470,7 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
                           jnp.asarray(data["ghost"], jnp.int32) if N % 2 else None)
         state = state if batched else jax.tree_util.tree_map(lambda a: a[0], state)
         for k in samples:
-            samples[k] = np.array(data[k])
+            samples[k] = np.array(data[f"sample_{k}"])
         chunk_done = int(data["chunk_done"])
 
     total_chunks = n_eq_chunks + n_run_chunks
@@ -506,7 +514,8 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
             _save_checkpoint(ckpt, dict(
                 N=N, B=B, seeds=np.array([s.protocol.seed for s in scenes]), chunk_done=chunk + 1,
                 v=st.v, w=st.w, step=st.step, collisions=st.collisions, last_dt=st.last_dt,
-                ghost=st.ghost if st.ghost is not None else np.zeros(B, np.int32), **samples))
+                ghost=st.ghost if st.ghost is not None else np.zeros(B, np.int32),
+                **{f"sample_{k}": x for k, x in samples.items()}))
     if progress:
         print(file=sys.stderr)
     wall = time.perf_counter() - wall0
@@ -541,7 +550,8 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
     return results
 
 
-def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = False, dt_factor: float = 1.0) -> RunResult:
+def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = False,
+        dt_factor: float = DEFAULT_DT_FACTOR) -> RunResult:
     """Simulate one scene with DSMC; returns a ``roughgas.output.RunResult``.
 
     Samples t = 0, sample_interval, ... duration [time] (t = 0 when driving starts): T_tr, T_rot

@@ -1,0 +1,240 @@
+"""DSMC engine: collision rate, conservation laws, driving, steady states against the MF theory.
+
+References are independent of the engine: the Enskog frequency nu (closed form), exact energy
+conservation of elastic smooth collisions, the driving's energy input m xi0^2 (1 - 1/N), the
+MF closed-form steady state at mu = inf (constant r_t is exact there up to non-Gaussian
+corrections), and for finite mu the two closures compared with each other against DSMC.
+Sizes are reduced for CI (N = 2000); ROUGHGAS_FULL=1 runs N = 11025 for longer.
+"""
+
+import math
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import roughgas
+from roughgas import ParameterError, dsmc
+from roughgas.meanfield import collision_frequency, steady_state
+from roughgas.output import driven_meanfield_params, measured_steady_state
+from roughgas.scenes import load_scene
+
+FULL = os.environ.get("ROUGHGAS_FULL") == "1"  # as in conftest.py
+
+N_SMALL = 2000
+FINITE_MU = [f"paper-fig2-rtm{x}" for x in ("-0.5", "0", "0.4", "0.7", "1")] + \
+    [f"paper-fig3-mu{x}" for x in ("0.1", "0.2", "1")] + [f"paper-fig3-rn{x}" for x in ("0.5", "0.7", "0.8", "0.9")]
+INFINITE_MU = ["paper-fig1-rtm-1", "paper-fig1-rtm0.4", "paper-fig1-rtm1"]
+
+
+def _elastic(N, phi, xi0, seed):
+    return load_scene("dilute").replace(**{
+        "particles.N": N, "particles.area_fraction": phi, "collision.normal_restitution": 1.0,
+        "collision.max_tangential_restitution": -1.0, "collision.friction": math.inf, "driving.xi0": xi0,
+        "protocol.duration": 20.0, "protocol.equilibration_time": 1.0, "protocol.seed": seed})
+
+
+@pytest.fixture(scope="module")
+def elastic_runs():
+    """Elastic smooth gases: at rest-frame equilibrium (phi = 0.34, 0.05) and driven (phi = 0.34)."""
+    scenes = [_elastic(N_SMALL, 0.34, 0.0, 1), _elastic(N_SMALL, 0.05, 0.0, 2), _elastic(N_SMALL, 0.34, 1.0, 3)]
+    before = dsmc.trace_count()
+    results = dsmc.run_batch(scenes)
+    return scenes, results, dsmc.trace_count() - before
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    """All paper parameter sets (mu finite and infinite) in one vmapped batch."""
+    N, duration = (11025, 200.0) if FULL else (N_SMALL, 50.0)
+    names = FINITE_MU + INFINITE_MU
+    scenes = [load_scene(n).replace(**{"particles.N": N, "protocol.duration": duration,
+                                       "protocol.equilibration_time": 2.0, "protocol.seed": 10 + i})
+              for i, n in enumerate(names)]
+    results = dsmc.run_batch(scenes)
+    out = {}
+    for n, sc, r in zip(names, scenes, results):
+        m = measured_steady_state(r)
+        p = driven_meanfield_params(sc)
+        out[n] = (m, {c: steady_state(p, c) for c in ("constant", "paper", "coulomb")})
+    return out
+
+
+def test_collision_frequency_is_enskog_nu(elastic_runs):
+    # An elastic smooth gas stays Maxwellian at T = 1, so each particle collides at
+    # nu = 2 n sigma chi sqrt(pi T / m); the count is a sum of Bernoulli trials, relative
+    # standard deviation ~ 1/sqrt(count) (0.3% at phi = 0.34, 1% at 0.05): 4 sigma.
+    scenes, results, _ = elastic_runs
+    for sc, r in zip(scenes[:2], results[:2]):
+        nu = float(collision_frequency(sc.meanfield_params, 1.0))
+        expected = sc.particles.N * nu * r.t[-1] / 2.0  # two particles per collision
+        assert abs(r.collisions[-1] - expected) < 4.0 * math.sqrt(expected), (r.collisions[-1], expected)
+
+
+def test_elastic_smooth_collisions_conserve_energy(elastic_runs):
+    _, results, _ = elastic_runs
+    for r in results[:2]:
+        np.testing.assert_allclose(r.T_tr, 1.0, rtol=1e-12)
+        np.testing.assert_array_equal(r.T_rot, 0.0)
+
+
+def test_driving_energy_input(elastic_runs):
+    # Elastic smooth gas with kicks: collisions conserve energy, so T_tr(t) - 1 is the kicks'
+    # work, of mean m xi0^2 (1 - 1/N) t. Its fluctuation is dominated by the cross terms
+    # sum_i v_i . dv_i, of variance 2 xi0^2 int_0^t T dt' / N = 2 (t + t^2/2) / N (m = xi0 = 1);
+    # every sample within 4.5 standard deviations (201 strongly correlated samples).
+    scenes, results, _ = elastic_runs
+    r = results[2]
+    N = scenes[2].particles.N
+    expected = 1.0 + (1.0 - 1.0 / N) * r.t
+    sd = np.sqrt(2.0 * (r.t + r.t**2 / 2.0) / N)
+    assert np.all(np.abs(r.T_tr - expected) <= 4.5 * sd + 1e-12), np.max(np.abs(r.T_tr - expected) / np.maximum(sd, 1e-9))
+    assert np.all(r.T_rot == 0.0)
+
+
+def test_one_compilation_for_all_chunks(elastic_runs):
+    # 20 time units at chunks of 2 time units, plus the equilibration chunk: one trace at most
+    # (zero if another test already compiled this shape), and a second batch with other values
+    # (but the same shape) does not trace again.
+    _, _, traces = elastic_runs
+    assert traces <= 1
+    before = dsmc.trace_count()
+    dsmc.run_batch([_elastic(N_SMALL, 0.2, 0.5, 7), _elastic(N_SMALL, 0.3, 0.0, 8), _elastic(N_SMALL, 0.1, 2.0, 9)])
+    assert dsmc.trace_count() == before
+
+
+def test_momentum_conserved_by_collisions_and_driving():
+    sc = load_scene("demo").replace(**{"particles.N": 301})
+    state = dsmc._initial_state(sc)
+    consts = dsmc._consts(sc, equilibrate=False)
+    step = jax.jit(lambda s: jax.lax.fori_loop(0, 50, lambda i, s: dsmc._step(s, consts, 1e9)[0], s))
+    out = step(state)
+    p0 = np.sum(np.asarray(state.v), axis=0)
+    p1 = np.sum(np.asarray(out.v), axis=0)
+    assert int(out.collisions) > 1000
+    np.testing.assert_allclose(p1, p0, atol=1e-12)
+    # the ghost of the odd N stays at rest
+    np.testing.assert_array_equal(np.asarray(out.v)[int(out.ghost)], 0.0)
+    assert float(np.asarray(out.w)[int(out.ghost)]) == 0.0
+
+
+@pytest.mark.physics
+def test_infinite_friction_steady_state_matches_meanfield(paper_runs):
+    # mu = inf: the constant-r_t theory is exact for a Gaussian state. T_tr within 4 blocking
+    # errors plus 0.5% (non-Gaussian corrections to the cooling rate, O(a_2) ~ 1e-3 here);
+    # R within 3.5%: molecular-chaos DSMC sits 2-3% below 2(1+r_t)/(9-5r_t) at intermediate
+    # r_t (non-Gaussian spins, see PHYSICS.md), and exactly at 0 (smooth) and ~1 (r_t = 1).
+    for name in INFINITE_MU:
+        m, th = paper_runs[name]
+        T, R = float(th["constant"].T_tr_eq), float(th["constant"].R)
+        assert abs(m["T_tr"] - T) < 4 * m["T_tr_err"] + 0.005 * T, (name, m["T_tr"], m["T_tr_err"], T)
+        assert abs(m["R"] - R) <= 0.035 * R + 4 * m["R_err"], (name, m["R"], R)
+    m, th = paper_runs["paper-fig1-rtm-1"]
+    assert m["R"] == 0.0
+
+
+@pytest.mark.physics
+def test_coulomb_closure_closer_to_dsmc_than_paper_closure(paper_runs):
+    # finite mu (the paper's Fig. 2 and Fig. 3 sets). R: for every set the coulomb closure is
+    # not worse than the paper's by more than 2 blocking errors, and strictly closer wherever
+    # the two closures differ by more than 5 errors; over all sets its summed squared error is
+    # smaller. T_tr: the coulomb closure's largest and rms relative errors are the smaller.
+    rows = []
+    for name in FINITE_MU:
+        m, th = paper_runs[name]
+        e = {c: (float(th[c].T_tr_eq) / m["T_tr"] - 1.0, float(th[c].R) / m["R"] - 1.0) for c in ("paper", "coulomb")}
+        rows.append((name, e, m))
+        dR_c = abs(float(th["coulomb"].R) - m["R"])
+        dR_p = abs(float(th["paper"].R) - m["R"])
+        assert dR_c <= dR_p + 2 * m["R_err"], (name, dR_c, dR_p)
+        if abs(float(th["coulomb"].R) - float(th["paper"].R)) > 5 * m["R_err"]:
+            assert dR_c < dR_p, (name, dR_c, dR_p)
+    err = {c: np.array([r[1][c] for r in rows]) for c in ("paper", "coulomb")}
+    print("\nset, rel. error of T_tr and R: paper | coulomb")
+    for name, e, m in rows:
+        print(f"{name:22s} {e['paper'][0]:+.4f} {e['paper'][1]:+.4f} | {e['coulomb'][0]:+.4f} {e['coulomb'][1]:+.4f}")
+    assert np.sum(err["coulomb"][:, 1] ** 2) < np.sum(err["paper"][:, 1] ** 2)
+    assert np.max(np.abs(err["coulomb"][:, 0])) < np.max(np.abs(err["paper"][:, 0]))
+    assert np.sqrt(np.mean(err["coulomb"][:, 0] ** 2)) < np.sqrt(np.mean(err["paper"][:, 0] ** 2))
+
+
+# ----------------------------------------------------------------------------------------------
+# API: single runs, batches, seeds, checkpoints, errors, CLI
+# ----------------------------------------------------------------------------------------------
+
+
+def _small(seed=0, **over):
+    base = {"particles.N": 500, "protocol.duration": 4.0, "protocol.equilibration_time": 0.5,
+            "protocol.seed": seed, "numerics.chunk_time": 1.0}
+    base.update(over)
+    return load_scene("demo").replace(**base)
+
+
+@pytest.fixture(scope="module")
+def small_run():
+    return dsmc.run(_small())
+
+
+def test_result_layout_and_info(small_run):
+    r = small_run
+    np.testing.assert_allclose(r.t, np.arange(41) * 0.1, atol=1e-12)
+    assert r.T_tr[0] == pytest.approx(1.0, rel=0.1)  # after the elastic equilibration at T = 1
+    assert r.collisions[0] == 0 and np.all(np.diff(r.collisions) >= 0)
+    for key in ("engine", "seed", "wall_s", "compile_s", "collisions_per_s", "dt", "steps", "N"):
+        assert key in r.info
+    assert r.info["engine"] == "dsmc" and r.info["seed"] == 0 and r.info["N"] == 500
+    assert r.info["dt"] > 0 and r.info["collisions_per_s"] > 0
+
+
+def test_same_seed_same_trajectory_other_seed_differs(small_run):
+    again = dsmc.run(_small())
+    np.testing.assert_array_equal(again.T_tr, small_run.T_tr)
+    other = dsmc.run(_small(seed=1))
+    assert not np.allclose(other.T_tr[1:], small_run.T_tr[1:])
+
+
+def test_batch_equals_single_runs(small_run):
+    a, b = dsmc.run_batch([_small(), _small(seed=5, **{"collision.friction": 0.2})])
+    np.testing.assert_allclose(a.T_tr, small_run.T_tr, rtol=1e-10)
+    np.testing.assert_allclose(a.T_rot, small_run.T_rot, rtol=1e-10, atol=1e-14)
+    np.testing.assert_array_equal(a.collisions, small_run.collisions)
+    assert b.info["seed"] == 5 and not np.allclose(b.T_tr[1:], a.T_tr[1:])
+
+
+def test_resume_continues_the_identical_trajectory(small_run, tmp_path, monkeypatch):
+    saved = []
+    original = dsmc._save_checkpoint
+
+    def crash_after_third(path, payload):
+        original(path, payload)
+        saved.append(1)
+        if len(saved) == 3:
+            raise KeyboardInterrupt("simulated crash")
+
+    monkeypatch.setattr(dsmc, "_save_checkpoint", crash_after_third)
+    with pytest.raises(KeyboardInterrupt):
+        dsmc.run(_small(), checkpoint_dir=tmp_path)
+    monkeypatch.setattr(dsmc, "_save_checkpoint", original)
+    resumed = dsmc.run(_small(), checkpoint_dir=tmp_path, resume=True)
+    assert resumed.info["resumed"]
+    np.testing.assert_array_equal(resumed.T_tr, small_run.T_tr)
+    np.testing.assert_array_equal(resumed.collisions, small_run.collisions)
+
+
+def test_bad_input_raises_parameter_error():
+    with pytest.raises(ParameterError, match="same \\[particles\\] N"):
+        dsmc.run_batch([_small(), _small(**{"particles.N": 600})])
+    with pytest.raises(ParameterError, match="dt_factor"):
+        dsmc.run(_small(), dt_factor=1.5)
+    with pytest.raises(ParameterError, match="at least one"):
+        dsmc.run_batch([])
+
+
+def test_cli_engine_table_points_here():
+    # `roughgas simulate --engine dsmc` calls roughgas.dsmc.run with the engine signature
+    # (the CLI itself is tested in tests/test_cli_simulate.py)
+    from roughgas.cli.simulate import engine_run
+
+    assert engine_run("dsmc") is dsmc.run
