@@ -1,0 +1,150 @@
+"""Peer benchmark: the roughgas soft-sphere engine against LAMMPS on the same scene.
+
+Same N = 11025, area fraction 0.34, contact law (k_n, gamma_n, k_t, mu), time step, driving
+amplitude and protocol (lattice start, elastic smooth equilibration, then driving at t = 0);
+LAMMPS runs serially on one thread (``lammps_gas.py``, mapping documented there). Measured:
+particle-steps per second of each in the same invocation, and the steady T_tr, T_rot, R over
+the second half of the run with blocking errors. Both start at the MF steady temperatures
+(T_tr^eq, and spins at T_rot^eq kept through the smooth equilibration) so that a run of
+DURATION = 4 (about 4 relaxation times t_c) is steady over its second half. Also one binary collision in LAMMPS with the
+engine's parameters (r_n, sticking r_t against their targets).
+
+    .venv/bin/python benchmarks/simulator/peer.py          # ~7 min on 2 shared cores
+
+LAMMPS's Python: $LAMMPS_PYTHON (default /work/lammps-venv/bin/python), a venv with
+``pip install "lammps[mpi]"`` (brings the mpich wheel whose libmpi.so.12 lammps_gas.py preloads).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from _common import HERE, machine, markdown_table, save
+
+from roughgas import meanfield as mf
+from roughgas import simulate
+from roughgas.contact import ContactLaw
+from roughgas.output import RunResult, driven_meanfield_params, measured_steady_state
+from roughgas.scenes import load_scene
+
+LAMMPS_PYTHON = os.environ.get("LAMMPS_PYTHON", "/work/lammps-venv/bin/python")
+DURATION = float(os.environ.get("PEER_DURATION", 4.0))
+EQUILIBRATION = 1.0
+#: finite mu: LAMMPS's cap xmu F_n and roughgas's mu F_n agree everywhere (mu = inf cannot be
+#: mapped exactly: LAMMPS caps at xmu <= 1e4, which is 0 while the clipped F_n is 0); smooth
+#: (k_t = 0) checks the normal law and the driving alone.
+SCENES = ["paper-fig3-mu0.5", "paper-fig1-rtm-1"]
+
+
+def lammps(cfg: dict) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        cin, cout = os.path.join(tmp, "in.json"), os.path.join(tmp, "out.json")
+        json.dump(cfg, open(cin, "w"))
+        env = dict(os.environ, OMP_NUM_THREADS="1")
+        subprocess.run([LAMMPS_PYTHON, str(HERE / "lammps_gas.py"), cin, cout], check=True, env=env)
+        return json.load(open(cout))
+
+
+def lammps_config(scene, info: dict, mode: str) -> dict:
+    t_n = info["t_n"]
+    el = ContactLaw.from_restitution(1.0, -1.0, 0.0, t_n).describe()
+    return dict(
+        mode=mode, N=scene.particles.N, L=scene.particles.box_length, dt=info["dt"], t_n=t_n,
+        k_n=info["k_n"], gamma_n=info["gamma_n"], k_t=info["k_t"], mu=scene.collision.friction,
+        elastic=dict(k_n=el["k_n"], gamma_n=el["gamma_n"], k_t=el["k_t"]),
+        equilibration_time=scene.protocol.equilibration_time, duration=scene.protocol.duration,
+        sample_interval=scene.protocol.sample_interval, xi0=scene.driving.xi0,
+        kick_interval=int(info.get("kick_interval_steps", 1)),
+        T0=scene.protocol.initial_temperature, seed=scene.protocol.seed + 17,
+    )
+
+
+def main() -> None:
+    facts = machine()
+    rows, runs = [], {}
+    for name in SCENES:
+        scene = load_scene(name)
+        ss = mf.steady_state(driven_meanfield_params(scene), "paper")
+        # start both engines at the MF steady temperatures so a short run reaches its steady state
+        scene = scene.replace(**{"protocol.duration": DURATION, "protocol.equilibration_time": EQUILIBRATION,
+                                 "protocol.initial_temperature": float(ss.T_tr_eq),
+                                 "protocol.initial_spin_temperature": float(ss.T_rot_eq)})
+        t0 = time.perf_counter()
+        ours = simulate.run(scene)
+        ours_wall = time.perf_counter() - t0
+        info = ours.info
+        cfg = lammps_config(scene, info, "gas")
+        lam = lammps(cfg)
+        lam_res = RunResult(np.array(lam["t"]), np.array(lam["T_tr"]), np.array(lam["T_rot"]),
+                            np.zeros(len(lam["t"])), {"N": scene.particles.N})
+        s_ours = measured_steady_state(ours)
+        s_lam = measured_steady_state(lam_res)
+        diff = s_ours["T_tr"] - s_lam["T_tr"]
+        diff_err = float(np.hypot(s_ours["T_tr_err"], s_lam["T_tr_err"]))
+        row = dict(
+            scene=name, N=scene.particles.N, dt=info["dt"], t_n=info["t_n"], kick_interval=cfg["kick_interval"],
+            ours_psps=info["particle_steps_per_s"], lammps_psps=lam["particle_steps_per_s"],
+            ratio=info["particle_steps_per_s"] / lam["particle_steps_per_s"],
+            T_ours=s_ours["T_tr"], T_ours_err=s_ours["T_tr_err"], T_lammps=s_lam["T_tr"], T_lammps_err=s_lam["T_tr_err"],
+            rel_diff=diff / s_lam["T_tr"], diff_sigma=diff / diff_err if diff_err > 0 else float("nan"),
+            R_ours=s_ours["R"], R_ours_err=s_ours["R_err"], R_lammps=s_lam["R"], R_lammps_err=s_lam["R_err"],
+            ours_wall_s=ours_wall, ours_compile_s=info.get("compile_s"), lammps_run_s=lam["run_s"],
+        )
+        rows.append(row)
+        runs[name] = dict(ours=dict(t=ours.t.tolist(), T_tr=np.asarray(ours.T_tr).tolist(), T_rot=np.asarray(ours.T_rot).tolist()),
+                          lammps=dict(t=lam["t"], T_tr=lam["T_tr"], T_rot=lam["T_rot"]), steady_ours=s_ours, steady_lammps=s_lam,
+                          lammps_version=lam["lammps_version"])
+        print(json.dumps(row), flush=True)
+        if name == SCENES[0]:
+            binary = lammps(lammps_config(scene, info, "binary"))
+            law = ContactLaw(info["k_n"], info["gamma_n"], info["k_t"], scene.collision.friction)
+            binary["target_r_n"] = float(law.normal_restitution())
+            binary["target_r_t_sticking"] = float(law.max_tangential_restitution())
+            print("binary", json.dumps(binary), flush=True)
+
+    cols = [("scene", "scene"), ("N", "N"), ("dt", "dt"), ("ours_psps", "roughgas p-steps/s"),
+            ("lammps_psps", "LAMMPS p-steps/s (1 thread)"), ("ratio", "ratio"),
+            ("T_ours", "T_tr roughgas"), ("T_ours_err", "+-"), ("T_lammps", "T_tr LAMMPS"), ("T_lammps_err", "+-"),
+            ("rel_diff", "rel. diff"), ("diff_sigma", "diff / sigma"), ("R_ours", "R roughgas"), ("R_lammps", "R LAMMPS")]
+    table = markdown_table(rows, cols)
+    table += (f"\nBinary collision in LAMMPS with the engine's k_n, gamma_n, k_t, dt: head-on r_n = "
+              f"{binary['head_on']['r_n']:.5f} (target {binary['target_r_n']:.5f}); oblique sticking "
+              f"(g_ct/g_n = 0.2) r_t = {binary['oblique']['r_t']:.4f} (target r_t^m {binary['target_r_t_sticking']:.4f}).\n")
+    save("peer", dict(machine=facts, rows=rows, binary=binary, runs=runs, duration=DURATION,
+                      equilibration=EQUILIBRATION), table)
+    plot(runs)
+    print(table)
+
+
+def plot(runs: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from roughgas.io import save_figure_atomic
+
+    fig, axes = plt.subplots(1, len(runs), figsize=(5 * len(runs), 3.8), constrained_layout=True, squeeze=False)
+    for ax, (name, r) in zip(axes[0], runs.items()):
+        ax.plot(r["ours"]["t"], r["ours"]["T_tr"], "-", label="roughgas T_tr")
+        ax.plot(r["lammps"]["t"], r["lammps"]["T_tr"], "--", label="LAMMPS T_tr")
+        ax.plot(r["ours"]["t"], r["ours"]["T_rot"], "-", label="roughgas T_rot")
+        ax.plot(r["lammps"]["t"], r["lammps"]["T_rot"], "--", label="LAMMPS T_rot")
+        ax.set_title(name)
+        ax.set_xlabel("t")
+        ax.set_ylabel("T")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    save_figure_atomic(fig, HERE / "peer.png", dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
