@@ -100,6 +100,7 @@ __all__ = [
     "make_problem",
     "fit",
     "load_run",
+    "driven_params",
     "theory_curves",
     "trace_counts",
     "synthetic_run",
@@ -225,7 +226,8 @@ def load_run(path) -> tuple[RunData, object]:
 
     A run directory (``roughgas simulate --out DIR``) holds temperatures.csv (columns
     t,T_tr,T_rot,...) and meta.json with the scene under "scene". A CSV ``X.csv`` needs
-    ``X.toml`` beside it. The scene supplies the fixed parameters and starting values.
+    ``X.toml`` beside it. The scene supplies the fixed parameters and starting values; the
+    driving is that of N particles with the mean kick removed (``driven_params``).
     """
     from .io import read_csv
     from .scenes import load_scene
@@ -260,8 +262,17 @@ def load_run(path) -> tuple[RunData, object]:
     missing = [c for c in ("t", "T_tr", "T_rot") if c not in cols]
     if missing:
         raise ParameterError(f"{csv}: missing column(s) {missing}; need t,T_tr,T_rot")
-    run = RunData(cols["t"], cols["T_tr"], cols["T_rot"], scene.meanfield_params, name=str(path))
+    run = RunData(cols["t"], cols["T_tr"], cols["T_rot"], driven_params(scene), name=str(path))
     return run, scene
+
+
+def driven_params(scene) -> MeanFieldParams:
+    """The scene's MF parameters with the momentum-conserving driving of a simulation of N
+    particles: removing the mean kick leaves m xi0^2 (1 - 1/N) of energy input per particle
+    and time, i.e. an effective xi0 sqrt(1 - 1/N) (PHYSICS.md, "Driving")."""
+    p = scene.meanfield_params
+    N = scene.particles.N
+    return dataclasses.replace(p, driving_amplitude=p.driving_amplitude * math.sqrt(1.0 - 1.0 / N))
 
 
 # ---------------------------------------------------------------------------------------------

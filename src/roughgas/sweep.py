@@ -240,8 +240,10 @@ def simulate_batch(scenes, *, engine: str = "soft", closure="paper", steady_from
     """Run scenes with a simulation engine; returns (results, table).
 
     ``results`` are the engines' RunResults; ``table`` a dict of equal-length columns per scene:
-    name, N, rn, rtm, mu, measured steady T_tr, T_rot, R (means over t >= steady_from x
-    duration) and the MF T_tr_eq, R of ``closure``, and their ratios. Uses the engine's
+    name, N, rn, rtm, mu; measured T_tr, T_rot, R (means over the window t >= t_0 +
+    steady_from (t_end - t_0)); the MF curve of ``closure`` started from the run's first
+    sample, averaged over the same window (T_tr_MF, R_MF), and the ratios measured / MF; the MF
+    steady state (T_tr_eq_MF, R_eq_MF). The MF driving is that of N particles, m xi0^2 (1 - 1/N). Uses the engine's
     ``run_batch(scenes)`` when it has one (the engine batches, e.g. vmaps, the scenes), else
     ``run(scene)`` for each scene in turn.
     """
@@ -259,20 +261,29 @@ def simulate_batch(scenes, *, engine: str = "soft", closure="paper", steady_from
         results = list(mod.run_batch(scenes, **run_kwargs))
     else:
         results = [mod.run(s, **run_kwargs) for s in scenes]
+    from .fit import driven_params
+
     closure = get_closure(closure)
-    table = {k: [] for k in ("name", "N", "rn", "rtm", "mu", "T_tr", "T_rot", "R", "T_tr_eq_MF", "R_MF",
-                             "T_tr_ratio", "R_ratio")}
+    table = {k: [] for k in ("name", "N", "rn", "rtm", "mu", "T_tr", "T_rot", "R", "T_tr_MF", "R_MF", "T_tr_eq_MF",
+                             "R_eq_MF", "T_tr_ratio", "R_ratio")}
     for scene, res in zip(scenes, results):
         t = np.asarray(res.t)
         sel = t >= t[0] + steady_from * (t[-1] - t[0])
         T_tr = float(np.mean(np.asarray(res.T_tr)[sel]))
         T_rot = float(np.mean(np.asarray(res.T_rot)[sel]))
-        ss = steady_state(scene.meanfield_params, closure)
+        params = driven_params(scene)
+        ss = steady_state(params, closure)
+        # The MF curve from the run's own first sample, averaged over the same window: runs that
+        # are not yet steady (slow relaxation at r_t^m -> +-1) are compared like with like.
+        mf = solve(params, t - t[0], T_tr0=float(res.T_tr[0]), T_rot0=float(res.T_rot[0]), closure=closure)
+        T_tr_mf = float(np.mean(np.asarray(mf.T_tr)[sel]))
+        T_rot_mf = float(np.mean(np.asarray(mf.T_rot)[sel]))
+        R_mf = T_rot_mf / T_tr_mf
         c = scene.collision
         for k, v in (("name", scene.name), ("N", scene.particles.N), ("rn", c.normal_restitution),
                      ("rtm", c.max_tangential_restitution), ("mu", c.friction), ("T_tr", T_tr), ("T_rot", T_rot),
-                     ("R", T_rot / T_tr), ("T_tr_eq_MF", float(ss.T_tr_eq)), ("R_MF", float(ss.R)),
-                     ("T_tr_ratio", T_tr / float(ss.T_tr_eq)),
-                     ("R_ratio", (T_rot / T_tr) / float(ss.R) if float(ss.R) > 0 else math.nan)):
+                     ("R", T_rot / T_tr), ("T_tr_MF", T_tr_mf), ("R_MF", R_mf), ("T_tr_eq_MF", float(ss.T_tr_eq)),
+                     ("R_eq_MF", float(ss.R)), ("T_tr_ratio", T_tr / T_tr_mf),
+                     ("R_ratio", (T_rot / T_tr) / R_mf if R_mf > 0 else math.nan)):
             table[k].append(v)
     return results, table
