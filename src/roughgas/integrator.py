@@ -252,8 +252,8 @@ def kick(cfg: Config, s: State, params: Params, key) -> State:
     return eqx.tree_at(lambda z: z.velocity, s, s.velocity + amp * dv)
 
 
-def observables(cfg: Config, s: State) -> dict:
-    """T_tr = m <|v - V_cm|^2>/2, T_rot = I <w^2>, T_tr_local, collisions (one system).
+def observables(cfg: Config, s: State, params: Params | None = None) -> dict:
+    """T_tr = m <|v - V_cm|^2>/2, T_rot = I <w^2>, T_tr_local, collisions, momentum (one system).
 
     T_tr_local: temperature relative to the local mean flow on a ``local_cells`` x
     ``local_cells`` grid, m sum |v - u_cell|^2 / (2 (N - M)) with M the occupied cells (one
@@ -274,7 +274,10 @@ def observables(cfg: Config, s: State) -> dict:
     r = v - u[cid]
     occupied = jnp.sum(cnt > 0)
     t_loc = 0.5 * m * jnp.sum(r * r) / jnp.maximum(n - occupied, 1)
-    return {"T_tr": t_tr, "T_rot": t_rot, "T_tr_local": t_loc, "collisions": s.collisions}
+    out = {"T_tr": t_tr, "T_rot": t_rot, "T_tr_local": t_loc, "collisions": s.collisions, "momentum": m * jnp.sum(v, axis=0)}
+    if params is not None:
+        out["E_elastic"] = energy(cfg, params, s)["elastic"] / n
+    return out
 
 
 def energy(cfg: Config, params: Params, s: State) -> dict:

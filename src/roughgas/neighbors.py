@@ -219,7 +219,23 @@ def allocate(position, box: float, diameter: float, skin: float, *, pair_capacit
     if pair_capacity is None:
         pair_capacity = max(int(1.5 * n_found) + 16, int(math.ceil(min_pairs_per_particle * n)))
     spec = NeighborSpec(n, float(box), cutoff, n_cells, int(cell_capacity), int(pair_capacity))
-    return spec, _jit_build(spec, position)
+    return spec, _truncate(found, spec)
+
+
+def _truncate(found: PairList, spec: NeighborSpec) -> PairList:
+    """The list ``build(spec, ...)`` would return, cut from a larger one (keys sorted, padding last)."""
+    p = spec.pair_capacity
+    m = found.key.shape[0]
+    n = spec.n_particles
+    if p <= m:
+        key, i, j = found.key[:p], found.i[:p], found.j[:p]
+    else:
+        extra = p - m
+        key = jnp.concatenate([found.key, jnp.full((extra,), n * n, found.key.dtype)])
+        i = jnp.concatenate([found.i, jnp.full((extra,), n - 1, found.i.dtype)])
+        j = jnp.concatenate([found.j, jnp.full((extra,), n - 1, found.j.dtype)])
+    overflow = found.overflow | (found.n_pairs > p)
+    return PairList(i=i, j=j, key=key, reference=found.reference, n_pairs=found.n_pairs, overflow=overflow)
 
 
 _jit_build = jax.jit(build, static_argnums=0)

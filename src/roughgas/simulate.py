@@ -272,7 +272,7 @@ def _advance_fn(cfg: ig.Config, max_samples: int):
         def sample(k, carry):
             s, buf = carry
             s = jax.lax.fori_loop(0, cycles, cycle, s)
-            obs = jax.vmap(lambda z: ig.observables(cfg, z))(s)
+            obs = jax.vmap(lambda z, q: ig.observables(cfg, z, q))(s, params)
             buf = {name: buf[name].at[:, k].set(obs[name]) for name in buf}
             return s, buf
 
@@ -282,10 +282,29 @@ def _advance_fn(cfg: ig.Config, max_samples: int):
             "T_rot": jnp.zeros((b, max_samples), dtype),
             "T_tr_local": jnp.zeros((b, max_samples), dtype),
             "collisions": jnp.zeros((b, max_samples), jnp.int64),
+            "momentum": jnp.zeros((b, max_samples, 2), dtype),
+            "E_elastic": jnp.zeros((b, max_samples), dtype),
         }
         return jax.lax.fori_loop(0, n_samples, sample, (state, buf))
 
     return f
+
+
+_HELPERS: dict = {}
+
+
+def _helper(name: str, cfg: ig.Config):
+    """Jitted one-off helpers (init, rebuild, observables), cached per Config."""
+    key = (name, cfg)
+    if key not in _HELPERS:
+        if name == "init":
+            fn = jax.jit(ig.make_stepper(cfg)[0])
+        elif name == "rebuild":
+            fn = jax.jit(jax.vmap(lambda z: ig._rebuild(cfg, z)))
+        else:
+            fn = jax.jit(jax.vmap(lambda z, q: ig.observables(cfg, z, q)))
+        _HELPERS[key] = fn
+    return _HELPERS[key]
 
 
 def _compiled(kind: str, cfg: ig.Config, example_args, *extra):
@@ -363,8 +382,7 @@ class _Engine:
         pos = lattice(self.n, self.box, self.diameter)
         spec = self.allocate([jnp.asarray(pos)], pair_capacity=cap)
         self.cfg = self.config(spec)
-        init, _ = ig.make_stepper(self.cfg)
-        init = jax.jit(init)
+        init = _helper("init", self.cfg)
         states = []
         for s in self.scenes:
             v, w = _initial_velocities(s, s.protocol.seed)
@@ -381,7 +399,7 @@ class _Engine:
         cell = old.cell_capacity + (1 if grow else 0)
         spec = nb.NeighborSpec(old.n_particles, old.box, old.cutoff, old.n_cells, cell, cap)
         self.cfg = self.config(spec)
-        builder = jax.jit(jax.vmap(lambda z: ig._rebuild(self.cfg, z)))
+        builder = _helper("rebuild", self.cfg)
         # _rebuild carries history from the old list; pad the old arrays to the new length first
         return builder(_pad_pairs(state, cap))
 
@@ -552,7 +570,7 @@ def _run_scenes(scenes, progress=False, checkpoint_dir=None, resume=False) -> li
             done_eq += n
             eng.bar(done_eq, n_eq, "equilibrate")
         state = _switch_on(state)
-        obs0 = jax.jit(jax.vmap(lambda z: ig.observables(eng.cfg, z)))(state)
+        obs0 = _helper("observables", eng.cfg)(state, eng.params_run)
         samples = {k: np.asarray(v)[:, None] for k, v in obs0.items()}
         done = 0
     chunks_since = 0
@@ -596,6 +614,8 @@ def _run_scenes(scenes, progress=False, checkpoint_dir=None, resume=False) -> li
             "observables": {
                 "T_tr_local": samples["T_tr_local"][k],
                 "T_tr_local_cells": plan.local_cells,
+                "momentum": samples["momentum"][k],
+                "E_elastic": samples["E_elastic"][k],
             },
         }
         results.append(
