@@ -24,6 +24,7 @@ from roughgas.scenes import load_scene
 FULL = os.environ.get("ROUGHGAS_FULL") == "1"  # as in conftest.py
 
 N_SMALL = 2000
+N_ODD = 2001
 FINITE_MU = [f"paper-fig2-rtm{x}" for x in ("-0.5", "0", "0.4", "0.7", "1")] + \
     [f"paper-fig3-mu{x}" for x in ("0.1", "0.2", "1")] + [f"paper-fig3-rn{x}" for x in ("0.5", "0.7", "0.8", "0.9")]
 INFINITE_MU = ["paper-fig1-rtm-1", "paper-fig1-rtm0.4", "paper-fig1-rtm1"]
@@ -38,8 +39,12 @@ def _elastic(N, phi, xi0, seed):
 
 @pytest.fixture(scope="module")
 def elastic_runs():
-    """Elastic smooth gases: at rest-frame equilibrium (phi = 0.34, 0.05) and driven (phi = 0.34)."""
-    scenes = [_elastic(N_SMALL, 0.34, 0.0, 1), _elastic(N_SMALL, 0.05, 0.0, 2), _elastic(N_SMALL, 0.34, 1.0, 3)]
+    """Elastic smooth gases: at rest-frame equilibrium (phi = 0.34, 0.05) and driven (phi = 0.34).
+
+    N is odd, so the ghost-particle path (one particle sits out each step, the others are
+    tested more often to compensate) is the one checked against nu.
+    """
+    scenes = [_elastic(N_ODD, 0.34, 0.0, 1), _elastic(N_ODD, 0.05, 0.0, 2), _elastic(N_ODD, 0.34, 1.0, 3)]
     before = dsmc.trace_count()
     results = dsmc.run_batch(scenes)
     return scenes, results, dsmc.trace_count() - before
@@ -101,7 +106,7 @@ def test_one_compilation_for_all_chunks(elastic_runs):
     _, _, traces = elastic_runs
     assert traces <= 1
     before = dsmc.trace_count()
-    dsmc.run_batch([_elastic(N_SMALL, 0.2, 0.5, 7), _elastic(N_SMALL, 0.3, 0.0, 8), _elastic(N_SMALL, 0.1, 2.0, 9)])
+    dsmc.run_batch([_elastic(N_ODD, 0.2, 0.5, 7), _elastic(N_ODD, 0.3, 0.0, 8), _elastic(N_ODD, 0.1, 2.0, 9)])
     assert dsmc.trace_count() == before
 
 
