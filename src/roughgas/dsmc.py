@@ -21,12 +21,13 @@ Step (time step dt, no-time-counter scheme with a state-dependent majorant):
      which collide with probability ~k per step but at most once, bias T_tr by ~1%),
      f = 2 floor(N/2) / N (the fraction of particles tested per step); the last step of a
      sample interval is shortened to land on the sample time.
-  2. Pairing: the particles are split into halves A, B (an odd N leaves out one particle
-     chosen at random each step); B is rotated by a random offset and particle k of A is
-     paired with particle k of B. Every particle is thus tested once per step, and a given
-     pair with probability 2/N; A and B are re-mixed by a random rotation of the whole array
-     every sample interval. (Pairs never straddle the halves within a step; both halves are
-     samples of the same distribution, so the collision integral is unchanged.)
+  2. Pairing: the particles are split into halves A, B; B is rotated by a random offset and
+     particle k of A is paired with particle k of B. Every particle is thus tested once per
+     step, and a given pair with probability 2/N; A and B are re-mixed by a random rotation
+     of the whole array every sample interval. (Pairs never straddle the halves within a
+     step; both halves are samples of the same distribution, so the collision integral is
+     unchanged.) An odd N carries one inert ghost particle (v = w = 0, never kicked, never
+     collides): its partner, a random particle of the other half, sits the step out.
   3. Each pair collides with probability P = c |g| dt / f <= k (one uniform U: collide if
      U < P, and then b = 2 U / P - 1 is the impact parameter, uniform given acceptance).
   4. Driving: v_i += xi0 sqrt(dt) (z_i - mean z), z_i ~ N(0, 1) per component (Box-Muller).
