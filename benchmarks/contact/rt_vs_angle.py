@@ -99,6 +99,10 @@ def main():
         summary[steps] = (dev[k], angles[k])
         print(f"steps/contact {steps}: largest |r_t - min(r_t^C, r_t^m)| = {dev[k]:.3f} at gamma = {angles[k]:.1f} deg")
     write_csv_atomic(HERE / "rt_vs_angle.csv", cols)
+    g = np.radians(angles)
+    w = np.cos(g)  # impact parameter s = sin(gamma) uniform
+    for name in ("rt_hard_sphere", "rt_soft_20", "rt_soft_64"):
+        print(f"<r_t> over impact parameter, {name}: {np.trapezoid(cols[name] * w, g) / np.trapezoid(w, g):.4f}")
 
     import matplotlib
 
