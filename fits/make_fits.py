@@ -8,9 +8,10 @@ Runs: the packaged scenes paper-fig1-* (r_n = 0.95, mu = inf, r_t^m from -1 to 1
 paper-fig2-* (mu = 0.5) and paper-fig3-* (r_t^m = 0.4 with several mu; mu = 0.5, r_t^m = 0.4
 with several r_n), phi = 0.34, xi0 = 1, equilibration 5, duration 20, samples every 0.1. The
 soft-sphere simulator (roughgas.simulate) runs Fig. 1 at --N1 particles (default 11025, the
-paper's N) and Figs. 2-3 at --N particles (default 4000: the 2-core machine's budget); the
+paper's N) and Figs. 2-3 at --N particles (default 2000: the 2-core machine's budget); the
 DSMC engine (roughgas.dsmc: the homogeneous, molecularly chaotic gas the MF theory assumes)
-runs every scene at --N1 as a reference that separates closure errors from correlations.
+runs every scene at --N-dsmc (default 4000) as a reference that separates the closure's errors
+from those of spatial correlations.
 Run directories: fits/runs/<engine>/<scene>/ (temperatures.csv, meta.json, temperatures.png,
 as `roughgas simulate` writes them; `roughgas fit fits/runs/soft/<scene>` refits one).
 """
@@ -34,11 +35,14 @@ def paper_scenes():
     return [s for s in list_scenes() if s.startswith(("paper-fig1-", "paper-fig2-", "paper-fig3-"))]
 
 
-def scene_for(name, engine, N1, N):
+def scene_for(name, engine, N1, N, N_dsmc=4000):
     from roughgas.scenes import load_scene
 
     scene = load_scene(name)
-    n = N1 if (name.startswith("paper-fig1-") or engine == "dsmc") else N
+    if engine == "dsmc":
+        n = N_dsmc
+    else:
+        n = N1 if name.startswith("paper-fig1-") else N
     return scene.replace(**{"particles.N": n})
 
 
@@ -47,7 +51,7 @@ def _key(scene):
     return (scene.particles.N, c.normal_restitution, c.max_tangential_restitution, c.friction, scene.protocol.seed)
 
 
-def simulate(engines, N1, N, log=print, runs=RUNS, only=None, duration=None):
+def simulate(engines, N1, N, log=print, runs=RUNS, only=None, duration=None, N_dsmc=4000):
     import importlib
 
     from roughgas.output import write_run
@@ -55,10 +59,10 @@ def simulate(engines, N1, N, log=print, runs=RUNS, only=None, duration=None):
     for engine in engines:
         module = importlib.import_module({"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc"}[engine])
         done = {}
-        names = [n for n in paper_scenes() if only is None or n in only]
+        names = paper_scenes() if only is None else [n for n in only if n in paper_scenes()]
         # Fig. 1 first: it is the set the paper's main claim rests on.
         for name in names:
-            scene = scene_for(name, engine, N1, N)
+            scene = scene_for(name, engine, N1, N, N_dsmc)
             if duration is not None:
                 scene = scene.replace(**{"protocol.duration": duration})
             out = runs / engine / name
@@ -86,10 +90,11 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--stage", choices=["all", "simulate", "fit"], default="all")
     p.add_argument("--engines", default="soft,dsmc", help="comma-separated: soft,dsmc (default both)")
-    p.add_argument("--N1", type=int, default=11025, help="N for Fig. 1 (soft) and every DSMC run (default 11025)")
-    p.add_argument("--N", type=int, default=4000, help="N for the soft-sphere Figs. 2-3 runs (default 4000)")
+    p.add_argument("--N1", type=int, default=11025, help="N for the soft-sphere Fig. 1 runs (default 11025)")
+    p.add_argument("--N-dsmc", type=int, default=4000, help="N for every DSMC run (default 4000)")
+    p.add_argument("--N", type=int, default=2000, help="N for the soft-sphere Figs. 2-3 runs (default 2000)")
     p.add_argument("--runs", type=Path, default=RUNS, help="run directories (default fits/runs)")
-    p.add_argument("--only", help="comma-separated scene names (default all paper scenes)")
+    p.add_argument("--only", help="comma-separated scene names, run in this order (default all paper scenes)")
     p.add_argument("--duration", type=float, help="override the scenes' duration (smoke tests)")
     args = p.parse_args(argv)
     engines = [e.strip() for e in args.engines.split(",") if e.strip()]
@@ -98,8 +103,8 @@ def main(argv=None):
         print(time.strftime("%H:%M:%S"), msg, flush=True)
 
     if args.stage in ("all", "simulate"):
-        only = None if args.only is None else set(args.only.split(","))
-        simulate(engines, args.N1, args.N, log, args.runs, only, args.duration)
+        only = None if args.only is None else args.only.split(",")
+        simulate(engines, args.N1, args.N, log, args.runs, only, args.duration, args.N_dsmc)
     if args.stage in ("all", "fit"):
         from fits_report import report  # noqa: E402  (fits/fits_report.py)
 

@@ -151,3 +151,27 @@ def test_cli_fit_writes_json_and_plot(tmp_path, capsys):
     assert len(err) == 1 and "not found" in err[0]
     assert main(["fit", str(tmp_path / "run.csv"), "--free", "rtm,zeta", "--out", str(out)]) == 2
     assert "zeta" in capsys.readouterr().err
+
+
+@pytest.mark.physics
+def test_fit_to_soft_sphere_simulation_recovers_rtm(full_size):
+    """Fit r_t^m (mu = inf fixed) to a real `roughgas simulate` run at r_n = 0.95, r_t^m = 0.4."""
+    from roughgas import simulate
+    from roughgas.scenes import load_scene
+
+    N = 11025 if full_size else 1000
+    scene = load_scene("paper-fig1-rtm0.4").replace(**{
+        "particles.N": N, "protocol.duration": 15.0, "protocol.sample_interval": 0.25,
+        "protocol.equilibration_time": 5.0 if full_size else 1.0})
+    sim = simulate.run(scene)
+    run = F.RunData(sim.t, sim.T_tr, sim.T_rot, F.driven_params(scene), name="soft")
+    res = F.fit(run, "rtm", "paper")
+    assert res.converged and res.identifiability["identifiable"]
+    se = res.standard_errors["rtm"]
+    # Tolerance: the MF theory's Gaussian closure overestimates the steady R by 2-3% even under
+    # molecular chaos (PHYSICS.md; DSMC shows it too), and dR/dr_t = 1.43 R at r_t = 0.4, so
+    # the fitted r_t^m is biased low by up to ~0.02; plus 3 standard errors of the fit (which
+    # count correlated samples via the statistical inefficiency). Measured at N = 1000:
+    # 0.394 +- 0.009 and 0.393 +- 0.009 (seeds 0, 1).
+    assert abs(res.estimates["rtm"] - 0.4) < 0.02 + 3 * se, (res.estimates, se)
+    assert se < 0.05

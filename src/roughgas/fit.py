@@ -595,15 +595,20 @@ def make_problem(runs, free=SHARED_BY_DEFAULT, closure="paper", shared=None, ste
         for k, (T, sig, g) in enumerate(
             [(run.T_tr, run.sigma_tr, run.inefficiency_tr), (run.T_rot, run.sigma_rot, run.inefficiency_rot)]
         ):
+            ok = T > 0
+            if not free_initial:
+                ok[0] = False
+            if k == 1 and not ok.any():
+                # No rotational signal at all (r_t^m = -1 or mu = 0 keep spins at rest): T_rot
+                # carries no information on the parameters and gets no weight.
+                st.extend([math.nan, 1.0])
+                continue
             if sig is None:
                 sig, g_est = estimate_log_errors(run.t, T, steady_from)
                 g = g_est if g is None else g
                 if sig <= 0:
                     raise ParameterError(f"run {run.name!r}: zero scatter in the steady part; give sigma explicitly")
             g = 1.0 if g is None else float(g)
-            ok = T > 0
-            if not free_initial:
-                ok[0] = False
             logT[r, :n, k] = np.where(ok, np.log(np.where(ok, T, 1.0)), 0.0)
             w[r, :n, k] = np.where(ok, 1.0 / (sig**2 * g), 0.0)
             st.extend([float(sig), float(g)])
@@ -836,7 +841,7 @@ def fit(
         theta = problem.theta_of_u(u)
         integration_error = float(_evaluate(jnp.asarray(theta), problem.data, problem.layout, problem.closure)[5])
         # The integrator's error must be negligible against the data's (1% of the smallest sigma).
-        min_sigma = min(min(s[0], s[2]) for s in problem.sigmas)
+        min_sigma = float(np.nanmin([[s[0], s[2]] for s in problem.sigmas]))
         if integration_error <= 0.01 * min_sigma:
             break
         substeps = 2 * problem.layout.substeps
