@@ -507,12 +507,21 @@ def test_vmap_over_1000_parameter_sets_equals_loop():
     T_tr, T_rot = (np.asarray(x) for x in batched(batch.broadcast(), T0))
     assert T_tr.shape == (n, NT) and np.all(np.isfinite(T_tr)) and np.all(np.isfinite(T_rot))
     # Loop over every 4th set with the scalar solve (250 solves, ~1 s). Each batch element
-    # keeps its own step sizes in the vmapped loop, so the arithmetic is the same: round-off.
+    # keeps its own step sizes in the vmapped loop, so the arithmetic is the same up to
+    # round-off differences between batched and scalar kernels (measured ~1e-15); a
+    # step-size accept/reject decision can amplify those to the solver tolerance (1e-12),
+    # hence rtol 1e-10.
     for i in range(0, n, 4):
         p_i = jax.tree_util.tree_map(lambda x: x[i] if jnp.ndim(x) else x, batch)
         a, b = run(p_i, ts, T0=T0[i])
-        np.testing.assert_allclose(T_tr[i], a, rtol=1e-12)
-        np.testing.assert_allclose(T_rot[i], b, rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(T_tr[i], a, rtol=1e-10)
+        np.testing.assert_allclose(T_rot[i], b, rtol=1e-10, atol=1e-300)
+    # solve_batch (stiffness-sorted vmapped chunks; 1000 = 7 x 128 + 104 exercises the
+    # padding): the same solves in another order, so equal to the vmap up to round-off.
+    sb = mf.solve_batch(batch, ts, T_tr0=T0, closure="paper", rtol=RTOL, atol=ATOL, chunk_size=128)
+    assert sb.T_tr.shape == (n, NT) and sb.num_steps.shape == (n,)
+    np.testing.assert_allclose(np.asarray(sb.T_tr), T_tr, rtol=1e-10)
+    np.testing.assert_allclose(np.asarray(sb.T_rot), T_rot, rtol=1e-10, atol=1e-300)
     # steady states: vmap against loop, all 1000
     ss = jax.vmap(lambda p: steady(p, "paper"))(batch.broadcast())
     ref = np.array([float(steady(jax.tree_util.tree_map(lambda x: x[i] if jnp.ndim(x) else x, batch)).T_tr_eq)
@@ -566,6 +575,18 @@ def test_bad_parameters_name_the_parameter_and_range(kwargs, name):
     with pytest.raises(ParameterError, match=name) as info:
         params(**kwargs)
     assert "allowed range" in str(info.value)
+
+
+def test_solve_batch_bad_input():
+    batch = mf.MeanFieldParams(np.full(4, 0.9), 0.3)
+    with pytest.raises(ParameterError, match="ts must have shape"):
+        mf.solve_batch(batch, np.zeros((3, NT)))
+    with pytest.raises(ParameterError, match="one batch axis"):
+        mf.solve_batch(params(), np.linspace(0, 1, NT))
+    with pytest.raises(ParameterError, match="chunk_size"):
+        mf.solve_batch(batch, np.linspace(0, 1, NT), chunk_size=0)
+    with pytest.raises(ParameterError, match="T_tr0"):
+        mf.solve_batch(batch, np.linspace(0, 1, NT), T_tr0=np.array([1.0, 1.0, -1.0, 1.0]))
 
 
 @pytest.mark.parametrize(

@@ -7,7 +7,7 @@ Public namespace (curated; implementation in private modules):
         get_closure, register_closure, closure_names, linear_coefficients       (_closures)
     temperature_rates, steady_state, SteadyState, jacobian, linearised_rates,
         printed_gamma, two_dimensional_gamma                                     (_steady)
-    solve, TemperatureCurves                                                     (_solve)
+    solve, solve_batch (N sets, stiffness-sorted vmapped chunks), TemperatureCurves (_solve)
     CoulombClosure ("coulomb"): Gaussian averages with per-collision Coulomb r_t  (_coulomb)
 """
 
@@ -31,7 +31,7 @@ from ._steady import (
     temperature_rates,
     two_dimensional_gamma,
 )
-from ._solve import TemperatureCurves, solve
+from ._solve import TemperatureCurves, solve, solve_batch
 from ._coulomb import CoulombClosure  # registers "coulomb"
 
 __all__ = [
@@ -57,5 +57,6 @@ __all__ = [
     "two_dimensional_gamma",
     "TemperatureCurves",
     "solve",
+    "solve_batch",
     "CoulombClosure",
 ]
