@@ -143,6 +143,10 @@ def gas(cfg):
     v0 *= math.sqrt(cfg["T0"] / (0.5 * m * np.mean(np.sum(v0**2, axis=1))))
     v[:, :2] = v0
     w[:, :] = 0.0
+    T_rot0 = cfg.get("T_rot0", 0.0)
+    if T_rot0 > 0:  # spins with I <w^2> = T_rot0 (kept through the smooth equilibration)
+        w0 = rng.standard_normal(N)
+        w[:, 2] = w0 * math.sqrt(T_rot0 / (0.4 * m * 0.25 * np.mean(w0**2)))
     el = cfg["elastic"]
     lmp.command(pair_style(el["k_n"], el["gamma_n"], el["k_t"], 0.0))
     lmp.command("pair_coeff * *")

@@ -40,7 +40,7 @@ EQUILIBRATION = 1.0
 #: finite mu: LAMMPS's cap xmu F_n and roughgas's mu F_n agree everywhere (mu = inf cannot be
 #: mapped exactly: LAMMPS caps at xmu <= 1e4, which is 0 while the clipped F_n is 0); smooth
 #: (k_t = 0) checks the normal law and the driving alone.
-SCENES = ["paper-fig3-mu0.5", "paper-fig1-rtm-1"]
+SCENES = os.environ.get("PEER_SCENES", "paper-fig3-mu0.5,paper-fig1-rtm-1").split(",")
 
 
 def lammps(cfg: dict) -> dict:
@@ -62,8 +62,46 @@ def lammps_config(scene, info: dict, mode: str) -> dict:
         equilibration_time=scene.protocol.equilibration_time, duration=scene.protocol.duration,
         sample_interval=scene.protocol.sample_interval, xi0=scene.driving.xi0,
         kick_interval=int(info.get("kick_interval_steps", 1)),
-        T0=scene.protocol.initial_temperature, seed=scene.protocol.seed + 17,
+        T0=scene.protocol.initial_temperature, T_rot0=scene.protocol.initial_spin_temperature,
+        seed=scene.protocol.seed + 17,
     )
+
+
+def engine_binary(law: ContactLaw, dt: float) -> dict:
+    """The same two binary collisions as lammps_gas.binary, in roughgas's integrator."""
+    import jax
+    import jax.numpy as jnp
+
+    from roughgas import integrator as ig
+    from roughgas import neighbors as nb
+
+    out = {}
+    t_n = float(law.contact_time())
+    for case, b in (("head_on", 0.0), ("oblique", 0.1)):
+        pos = np.array([[8.0, 10.0 - 2 * b], [11.0, 10.0 + 2 * b]])
+        vel = np.array([[0.5, b], [-0.5, -b]])
+        spec, _ = nb.allocate(pos, 20.0, 1.0, 0.3)
+        cfg = ig.Config(spec=spec, radius=0.5, mass=1.0, inertia_factor=0.4, skin=0.3)
+        init, step = ig.make_stepper(cfg)
+        params = ig.Params(law=law, xi0=0.0, dt=dt, kick_dt=dt)
+        s = init(jnp.asarray(pos), jnp.asarray(vel), jnp.zeros(2), params)
+        advance = jax.jit(lambda z, n: jax.lax.fori_loop(0, n, lambda i, y: step(y, params), z), static_argnums=1)
+
+        def frame(z):
+            d = np.asarray(z.position[1] - z.position[0])
+            n = d / np.linalg.norm(d)
+            g = np.asarray(z.velocity[0] - z.velocity[1])
+            w = np.asarray(z.spin)
+            return float(g @ n), float(g @ np.array([-n[1], n[0]]) + 0.5 * (w[0] + w[1]))
+
+        s = advance(s, int(2.0 / dt) - 5)
+        gn0, gct0 = frame(s)
+        s = advance(s, int(3 * t_n / dt) + 20)
+        gn1, gct1 = frame(s)
+        out[case] = {"r_n": -gn1 / gn0}
+        if b > 0:
+            out[case]["r_t"] = -gct1 / gct0
+    return out
 
 
 def main() -> None:
@@ -107,6 +145,7 @@ def main() -> None:
             law = ContactLaw(info["k_n"], info["gamma_n"], info["k_t"], scene.collision.friction)
             binary["target_r_n"] = float(law.normal_restitution())
             binary["target_r_t_sticking"] = float(law.max_tangential_restitution())
+            binary["roughgas"] = engine_binary(law, info["dt"])
             print("binary", json.dumps(binary), flush=True)
 
     cols = [("scene", "scene"), ("N", "N"), ("dt", "dt"), ("ours_psps", "roughgas p-steps/s"),
@@ -116,7 +155,9 @@ def main() -> None:
     table = markdown_table(rows, cols)
     table += (f"\nBinary collision in LAMMPS with the engine's k_n, gamma_n, k_t, dt: head-on r_n = "
               f"{binary['head_on']['r_n']:.5f} (target {binary['target_r_n']:.5f}); oblique sticking "
-              f"(g_ct/g_n = 0.2) r_t = {binary['oblique']['r_t']:.4f} (target r_t^m {binary['target_r_t_sticking']:.4f}).\n")
+              f"(g_ct/g_n = 0.2) r_t = {binary['oblique']['r_t']:.4f} (target r_t^m {binary['target_r_t_sticking']:.4f}); "
+              f"the same collisions in roughgas: r_n = {binary['roughgas']['head_on']['r_n']:.5f}, "
+              f"r_t = {binary['roughgas']['oblique']['r_t']:.4f}.\n")
     save("peer", dict(machine=facts, rows=rows, binary=binary, runs=runs, duration=DURATION,
                       equilibration=EQUILIBRATION), table)
     plot(runs)
