@@ -247,7 +247,7 @@ def report() -> None:
         for r in sp["rows"]:
             cps = f"{r['collisions_per_s']:.3g}" if "collisions_per_s" in r else ""
             rows.append(f"| {r['engine']} | {r['config']} | {r['wall_s']:.3g} | {r['rms_T']:.4f} | {r['rms_R']:.4f} | {cps} |")
-        ref = sp["reference"]
+        ref = d["rows"][sp["set"]]  # values identical to the speed stage's (same seeds), errors current
         write_text_atomic(HERE / "speed.md", f"Set {sp['set']}; reference DSMC N = {d['N']}: T_tr = {ref['T_tr']:.4f} ± {ref['T_tr_err']:.4f}, "
                           f"R = {ref['R']:.4f} ± {ref['R_err']:.4f}. Errors: rms relative deviation from the reference "
                           "(4 seeds for DSMC rows; statistical + systematic).\n\n" + "\n".join(rows) + "\n")
