@@ -155,3 +155,20 @@ def test_soft_engine_run_directory(soft_run):
     for key in ("dt", "k_n", "gamma_n", "k_t"):
         assert meta["contact"][key] > 0 if key != "k_t" else meta["contact"][key] >= 0, key
     assert (out / "temperatures.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_soft_engine_resume_from_run_directory(soft_run, tmp_path):
+    # The run directory holds the engine's checkpoint; --resume from it gives the same samples
+    # as the uninterrupted run (resume equals uninterrupted is the engine's contract; here the
+    # CLI passes DIR and the flag through and rewrites the files from the resumed result).
+    import shutil
+
+    rc, out = soft_run
+    copy = tmp_path / "resumed"
+    shutil.copytree(out, copy)
+    before = read_csv(out / "temperatures.csv")
+    (copy / "temperatures.csv").unlink()
+    assert main(["simulate", str(out.parent / "tiny.toml"), "--out", str(copy), "--no-progress", "--resume"]) == 0
+    after = read_csv(copy / "temperatures.csv")
+    for key in ("t", "T_tr", "T_rot", "collisions"):
+        np.testing.assert_array_equal(after[key], before[key], err_msg=key)
