@@ -51,6 +51,8 @@ class Config:
         radius, mass, inertia_factor: a, m, q.
         skin: neighbour-list skin [length].
         local_cells: cells per side for the local temperature (coarse-graining grid).
+        active_capacity: size of the buffer of active (touching) pairs that get the full
+            contact law each step; 0 evaluates every candidate pair.
     """
 
     spec: nb.NeighborSpec
@@ -59,6 +61,7 @@ class Config:
     inertia_factor: float
     skin: float
     local_cells: int = 1
+    active_capacity: int = 0
 
     @property
     def n(self) -> int:
@@ -121,15 +124,40 @@ class State(eqx.Module):
 
 
 def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
-    """Forces at the current positions; s.velocity/s.spin are the half-step values."""
+    """Forces at the current positions; s.velocity/s.spin are the half-step values.
+
+    With ``cfg.active_capacity`` > 0 only the *active* candidate pairs (overlapping now, or at
+    the previous step: a contact that just ended still needs its end correction and history
+    reset) get the full contact law; they are found by a distance test on all P pairs and
+    compacted into a buffer of that size (overflow sets ``state.overflow``). At phi = 0.34
+    about 0.3% of the candidate pairs are active, so this skips most of the arithmetic,
+    gathers and scatters. Inactive pairs have xi = overlap = trial = 0 by construction.
+    """
     p = s.pairs
     dt = params.dt
     v_pred = s.velocity + s.force * (0.5 * dt / cfg.mass)
     w_pred = s.spin + s.torque * (0.5 * dt / cfg.inertia)
     # one gather per pair end: [x, y, vpx, vpy, wp, vhx, vhy, wh]
     packed = jnp.concatenate([s.position, v_pred, w_pred[:, None], s.velocity, s.spin[:, None]], axis=1)
-    a = packed[p.i]
-    b = packed[p.j]
+    n_pairs = p.key.shape[0]
+    overflow = s.overflow
+    if cfg.active_capacity > 0:
+        d_all = nb.minimum_image(s.position[p.j] - s.position[p.i], cfg.box)
+        touching = p.valid & (jnp.sum(d_all * d_all, axis=-1) < (2.0 * cfg.radius) ** 2)
+        act = touching | (s.overlap > 0)
+        (idx,) = jnp.nonzero(act, size=cfg.active_capacity, fill_value=n_pairs)
+        overflow = overflow | (jnp.sum(act) > cfg.active_capacity)
+        in_buf = idx < n_pairs
+        pi, pj = p.i[idx], p.j[idx]  # clamped for padding entries (masked below); pi sorted
+        valid = in_buf & p.valid[idx]
+        xi_prev = jnp.where(in_buf, s.xi[idx], 0.0)
+        ov_prev = jnp.where(in_buf, s.overlap[idx], 0.0)
+        tr_prev = jnp.where(in_buf, s.trial[idx], 0.0)
+    else:
+        pi, pj, valid = p.i, p.j, p.valid
+        xi_prev, ov_prev, tr_prev = s.xi, s.overlap, s.trial
+    a = packed[pi]
+    b = packed[pj]
     r_ij = nb.minimum_image(b[:, 0:2] - a[:, 0:2], cfg.box)
     out = pair_forces(
         params.law,
@@ -137,30 +165,39 @@ def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
         a[:, 2:4] - b[:, 2:4],
         a[:, 5:7] - b[:, 5:7],
         a[:, 7] + b[:, 7],
-        s.xi,
-        s.overlap,
-        s.trial,
+        xi_prev,
+        ov_prev,
+        tr_prev,
         cfg.radius,
         dt,
-        p.valid,
+        valid,
     )
     contrib = jnp.concatenate([out.force, out.torque[:, None]], axis=1)
     other = jnp.concatenate([-out.force, out.torque[:, None]], axis=1)
-    # keys are sorted, so p.i is sorted (padding i = N - 1); XLA's sorted scatter is ~2.5x
+    # keys are sorted, so i is sorted (padding i = N - 1); XLA's sorted scatter is ~2.5x
     # faster on CPU. Padding rows add exact zeros.
-    acc = jnp.zeros((cfg.n, 3), s.position.dtype).at[p.i].add(contrib, indices_are_sorted=True).at[p.j].add(other)
+    acc = jnp.zeros((cfg.n, 3), s.position.dtype).at[pi].add(contrib, indices_are_sorted=True).at[pj].add(other)
     new = jnp.sum(out.new_contact, dtype=s.collisions.dtype) if count else jnp.zeros((), s.collisions.dtype)
+    if cfg.active_capacity > 0:
+        # padding entries carry index n_pairs: out of bounds, dropped by the scatter
+        zeros = jnp.zeros((n_pairs,), s.xi.dtype)
+        xi = zeros.at[idx].set(out.xi, mode="drop")
+        ov = zeros.at[idx].set(jnp.maximum(out.overlap, 0.0), mode="drop")
+        tr = zeros.at[idx].set(jnp.where(out.overlap > 0, out.normal_trial, 0.0), mode="drop")
+    else:
+        xi, ov, tr = out.xi, jnp.maximum(out.overlap, 0.0), jnp.where(out.overlap > 0, out.normal_trial, 0.0)
     return eqx.tree_at(
-        lambda z: (z.force, z.torque, z.xi, z.overlap, z.trial, z.collisions, z.max_overlap),
+        lambda z: (z.force, z.torque, z.xi, z.overlap, z.trial, z.collisions, z.max_overlap, z.overflow),
         s,
         (
             acc[:, 0:2],
             acc[:, 2],
-            out.xi,
-            out.overlap,
-            out.normal_trial,
+            xi,
+            ov,
+            tr,
             s.collisions + new,
             jnp.maximum(s.max_overlap, jnp.max(out.overlap) / (2.0 * cfg.radius)),
+            overflow,
         ),
     )
 
@@ -239,7 +276,17 @@ def batched_step(cfg: Config, s: State, params: Params) -> State:
     """One step of a batch (leading axis on every leaf of ``s`` and ``params``)."""
     s = jax.vmap(lambda z, q: _drift(cfg, _half_kick(cfg, z, q.dt), q.dt))(s, params)
     need = jnp.any(jax.vmap(lambda z: _needs(cfg, z))(s))
-    s = jax.lax.cond(need, jax.vmap(lambda z: _rebuild(cfg, z)), lambda z: z, s)
+    # the cond carries only what a rebuild changes (copying the whole state costs ~1/3 step)
+    part = (s.pairs, s.xi, s.overlap, s.trial, s.overflow, s.rebuilds)
+
+    def rebuild(pos, part):
+        z = eqx.tree_at(lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.overflow, z.rebuilds), s, part)
+        z = eqx.tree_at(lambda z: z.position, z, pos)
+        r = jax.vmap(lambda y: _rebuild(cfg, y))(z)
+        return (r.pairs, r.xi, r.overlap, r.trial, r.overflow, r.rebuilds)
+
+    part = jax.lax.cond(need, rebuild, lambda pos, part: part, s.position, part)
+    s = eqx.tree_at(lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.overflow, z.rebuilds), s, part)
     s = jax.vmap(lambda z, q: _half_kick(cfg, _forces(cfg, q, z), q.dt))(s, params)
     return eqx.tree_at(lambda z: z.step, s, s.step + 1)
 

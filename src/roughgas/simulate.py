@@ -27,10 +27,14 @@ benchmarks/simulator/ measures error against cost and is what justifies these ch
 - kick interval: the largest number of steps with k dt <= 0.02 / nu(T_ref) (kicks 50 times
   per mean free time; the saw-tooth of T_tr is 2 gamma nu dt_dr ~ 0.3% high at phi = 0.34).
 - skin 0.3 d; neighbour capacity 1.5 x the pairs found (at least an estimate from the
-  density), grown by 1.5 on overflow (the chunk is then repeated); chunk_time duration / 20
-  (at least one sample); checkpoint_interval: every chunk when a checkpoint_dir is given.
-- dtype float64 (float32 is refused: positions of O(L) ~ 100 d carry ~1e-5 d of round-off,
-  1% of a typical overlap).
+  density), grown by 1.5 on overflow (the chunk is then repeated); the buffer of active
+  (touching) pairs that get the full contact law each step holds 0.04 N + 64 pairs (about
+  4x the contacts at the default t_n), doubled on overflow; chunk_time duration / 20 (at
+  least one sample); checkpoint_interval: every chunk when a checkpoint_dir is given.
+  Equilibration is not checkpointed (a run interrupted there restarts from the lattice).
+- dtype float64 (float32 is refused, not measured: it resolves positions to 6e-8 L, which in
+  a paper-size box (L = 180 d) is 2.5% of one step's displacement v dt and 0.3% of a typical
+  overlap, so energy would drift step by step).
 
 Failures stop the run with ``SimulationError`` (a ParameterError: the fix is a parameter):
 an overlap beyond 5% of the diameter, a non-finite value, or capacity that cannot be found.
@@ -72,6 +76,7 @@ DEFAULT_OVERLAP_SCALE = 0.01  # t_n sqrt(T/m) / d
 DEFAULT_KICK_FRACTION = 0.02  # kick interval in mean free times
 DEFAULT_SKIN = 0.3  # diameters
 DEFAULT_CHUNKS = 20
+DEFAULT_ACTIVE_FRACTION = 0.04  # active-pair buffer per particle
 
 #: Incremented each time a chunk function is traced (tests check that runs do not recompile).
 TRACE_COUNT = {"advance": 0, "equilibrate": 0}
@@ -96,10 +101,7 @@ def _reference_temperature(scene) -> float:
     from .meanfield import steady_state
 
     t_init = scene.protocol.initial_temperature
-    try:
-        t_eq = float(steady_state(scene.meanfield_params, "paper").T_tr_eq)
-    except Exception:  # noqa: BLE001 (a theory that has no steady state: use the start)
-        t_eq = math.nan
+    t_eq = float(steady_state(scene.meanfield_params, "paper").T_tr_eq)  # inf/nan: no steady state
     return max(t_init, t_eq) if math.isfinite(t_eq) else t_init
 
 
@@ -148,7 +150,8 @@ def prepare(scenes) -> Plan:
     if num.dtype != "float64":
         raise ParameterError(
             f"[numerics] dtype = {num.dtype!r}: the soft-sphere engine runs in float64 only "
-            "(float32 positions carry ~1% of a typical overlap as round-off)"
+            "(float32 resolves positions to 6e-8 L: in a paper-size box, L = 180 d, that is 2.5% of one "
+            "step's displacement and 0.3% of a typical overlap)"
         )
     t_n = num.contact_time if num.contact_time is not None else min(default_contact_time(s) for s in scenes)
     spc = num.steps_per_contact if num.steps_per_contact is not None else DEFAULT_STEPS_PER_CONTACT
@@ -340,6 +343,8 @@ class _Engine:
         self.reallocations = 0
         self.max_overlap = 0.0
         self.t_n = plan.contact_time
+        # active (touching) pairs: ~nu t_n / 2 = 1% of N at the default t_n; 4% + 64 leaves room
+        self.active_capacity = int(math.ceil(DEFAULT_ACTIVE_FRACTION * self.n)) + 64
         self.laws = [
             ContactLaw.from_restitution(
                 s.collision.normal_restitution, s.collision.max_tangential_restitution, s.collision.friction,
@@ -355,7 +360,8 @@ class _Engine:
         self.keys = jnp.stack([_drive_key(s.protocol.seed) for s in scenes])
 
     def config(self, spec: nb.NeighborSpec) -> ig.Config:
-        return ig.Config(spec=spec, local_cells=self.plan.local_cells, **self.plan.cfg_partial)
+        return ig.Config(spec=spec, local_cells=self.plan.local_cells, active_capacity=self.active_capacity,
+                         **self.plan.cfg_partial)
 
     def min_pairs(self) -> float:
         p = self.scenes[0].particles
@@ -392,11 +398,16 @@ class _Engine:
     def eq_params_one(self) -> ig.Params:
         return jax.tree_util.tree_map(lambda x: x[0], self.params_eq)
 
-    def reallocate(self, state: ig.State, grow: bool) -> ig.State:
-        """The same physical state with a pair list of (larger) capacity, history carried."""
+    def reallocate(self, state: ig.State, grow: bool, needed: int = 0) -> ig.State:
+        """The same physical state with a pair list of (larger) capacity, history carried.
+
+        ``needed``: the pair count an overflowing build found (its n_pairs counts them all).
+        """
         old = self.cfg.spec
-        cap = max(int(1.5 * old.pair_capacity), int(1.5 * int(jnp.max(state.pairs.n_pairs))) + 16) if grow else old.pair_capacity
+        cap = max(int(1.5 * old.pair_capacity), int(1.5 * needed) + 16) if grow else old.pair_capacity
         cell = old.cell_capacity + (1 if grow else 0)
+        if grow:
+            self.active_capacity = 2 * self.active_capacity
         spec = nb.NeighborSpec(old.n_particles, old.box, old.cutoff, old.n_cells, cell, cap)
         self.cfg = self.config(spec)
         builder = _helper("rebuild", self.cfg)
@@ -428,7 +439,7 @@ class _Engine:
                 steps = n * self.plan.steps_per_sample
             if bool(jnp.any(new.overflow)):
                 self.reallocations += 1
-                state = self.reallocate(state, grow=True)
+                state = self.reallocate(state, grow=True, needed=int(jnp.max(new.pairs.n_pairs)))
                 continue
             self.run_s += wall
             self.particle_steps += steps * self.n * len(self.scenes)
@@ -513,6 +524,7 @@ def _save_checkpoint(directory, eng: _Engine, state, samples, done: int):
         "done_samples": done,
         "pair_capacity": eng.cfg.spec.pair_capacity,
         "cell_capacity": eng.cfg.spec.cell_capacity,
+        "active_capacity": eng.active_capacity,
         "reallocations": eng.reallocations,
         "max_overlap": eng.max_overlap,
     }
@@ -535,6 +547,7 @@ def _load_checkpoint(directory, eng: _Engine):
         samples = {k[4:]: data[k] for k in data.files if k.startswith("obs_")}
     old = eng.cfg.spec
     spec = nb.NeighborSpec(old.n_particles, old.box, old.cutoff, old.n_cells, meta["cell_capacity"], meta["pair_capacity"])
+    eng.active_capacity = meta["active_capacity"]
     eng.cfg = eng.config(spec)
     eng.reallocations = meta["reallocations"]
     eng.max_overlap = meta["max_overlap"]
@@ -608,6 +621,7 @@ def _run_scenes(scenes, progress=False, checkpoint_dir=None, resume=False) -> li
             "skin": plan.skin,
             "pair_capacity": eng.cfg.spec.pair_capacity,
             "cell_capacity": eng.cfg.spec.cell_capacity,
+            "active_capacity": eng.active_capacity,
             "neighbor_reallocations": eng.reallocations,
             "neighbor_rebuilds": int(rebuilds[k]),
             "max_overlap": eng.max_overlap,
