@@ -54,8 +54,9 @@ def quadrature_energy_changes(r_n, rtm, mu, T_tr, T_rot, *, n_theta=24, n_r=48, 
     else:
         K = mu * (1.0 + r_n) * (1.0 + 1.0 / q)
         theta_s = math.atan((s / S) * K / (1.0 + rtm))
+    # three pieces always (an empty one has zero weight), so every call has the same shapes
     pieces = [(-math.pi / 2, -theta_s), (-theta_s, theta_s), (theta_s, math.pi / 2)]
-    th, wth = zip(*[_gl(n_theta, lo, hi) for lo, hi in pieces if hi > lo])
+    th, wth = zip(*[_gl(n_theta, lo, hi) for lo, hi in pieces])
     th, wth = np.concatenate(th), np.concatenate(wth)
     r, wr = _gl(n_r, 0.0, 14.0)
     z, wz = np.polynomial.hermite_e.hermegauss(6)
@@ -69,16 +70,26 @@ def quadrature_energy_changes(r_n, rtm, mu, T_tr, T_rot, *, n_theta=24, n_r=48, 
     g_ct = S * Y
     g_t = (s2 / S) * Y + (s * math.sqrt(sr2) / S) * Z
     u = g_ct - g_t  # a (w1 + w2)
+    d_tr, d_rot = _weighted_energy_changes(jnp.array([r_n, rtm, mu, q, m, a]), jnp.asarray(g_n), jnp.asarray(g_t),
+                                           jnp.asarray(u), jnp.asarray(W))
+    return float(d_tr), float(d_rot), float(np.sum(W))
+
+
+@jax.jit
+def _weighted_energy_changes(prm, g_n, g_t, u, W):
+    """sum W dE over the nodes, dE from ``collide`` with normal (1, 0), v1 = g/2, v2 = -g/2,
+    w1 = w2 = u / (2a) (dE_tr depends on g only, dE_rot on w1 + w2 only)."""
+    r_n, rtm, mu, q, m, a = prm
     rule = CollisionRule(r_n, rtm, mu, q)
-    g = np.stack([g_n, g_t], axis=-1)
-    v1, v2 = jnp.asarray(0.5 * g), jnp.asarray(-0.5 * g)
-    w1 = w2 = jnp.asarray(0.5 * u / a)
+    g = jnp.stack([g_n, g_t], axis=-1)
+    v1, v2 = 0.5 * g, -0.5 * g
+    w1 = w2 = 0.5 * u / a
     normal = jnp.broadcast_to(jnp.array([1.0, 0.0]), v1.shape)
     v1p, v2p, w1p, w2p, _ = collide(rule, v1, v2, w1, w2, normal, radius=a, mass=m)
     I = q * m * a * a
     dE_tr = 0.5 * m * (jnp.sum(v1p**2 + v2p**2, -1) - jnp.sum(v1**2 + v2**2, -1))
     dE_rot = 0.5 * I * (w1p**2 + w2p**2 - w1**2 - w2**2)
-    return float(jnp.sum(W * dE_tr)), float(jnp.sum(W * dE_rot)), float(np.sum(W))
+    return jnp.sum(W * dE_tr), jnp.sum(W * dE_rot)
 
 
 GRID = [
