@@ -3,6 +3,15 @@
 Modules (one concept each):
     collision   the three-parameter hard-sphere collision rule (r_n, r_t^m, mu)
     meanfield   mean-field theory for T_tr(t), T_rot(t): closures, steady states, diffrax solves
+    contact     soft-sphere contact law mapped onto (r_n, r_t^m, mu)
+    neighbors   cell list + candidate-pair list with explicit capacity and overflow flag
+    integrator  the functional core of the soft-sphere engine (make_stepper -> init, step)
+    simulate    soft-sphere runs of a scene: protocol, chunks, checkpoints, batches
+    dsmc        direct simulation Monte Carlo of the homogeneous Enskog-Boltzmann equation
+    scenes      scene files (TOML) and the packaged paper scenes
+    output      run results and run directories (CSV, meta.json, plot)
+    fit         fitting MF parameters to temperature curves (optax), uncertainties, identifiability
+    sweep       vmapped, sharded parameter sweeps of the theory and the simulator
     cli         the ``roughgas`` command line
 
 Importing the package switches JAX to float64 (see ``roughgas._config``).

@@ -47,7 +47,9 @@ def register(sub) -> None:
     p = sub.add_parser("theory", help="mean-field steady state and temperature curves", description=HELP)
     add_physics_arguments(p)
     p.add_argument("--closure", default="paper", choices=closure_names(),
-                   help="how finite friction enters: 'paper' (r_t -> <r_t>, default), 'constant' (r_t = r_t^m)")
+                   help="how finite friction enters: 'paper' (r_t -> impact-averaged <r_t>, default), "
+                        "'constant' (r_t = r_t^m, the mu = inf theory), 'coulomb' (per-collision Coulomb r_t averaged "
+                        "over Gaussian velocities and spins; closest to DSMC at finite mu)")
     p.add_argument("--json", action="store_true", help="print the steady state as one JSON object")
     c = p.add_argument_group("integrated curves (optional)")
     c.add_argument("--t-end", type=float, help="integrate from t = 0 to this time [time units]")
