@@ -35,6 +35,9 @@ def machine() -> dict:
         "roughgas": roughgas.__version__,
         "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                                  cwd=HERE).stdout.strip(),
+        # files of src/ that differ from that commit when the benchmark started (shared checkout)
+        "src_uncommitted": subprocess.run(["git", "status", "--porcelain", "--", "src"], capture_output=True,
+                                          text=True, cwd=HERE).stdout.split("\n")[:-1],
     }
 
 
