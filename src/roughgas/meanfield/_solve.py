@@ -88,6 +88,9 @@ def solve(
         solver: a diffrax solver (default Tsit5, adaptive 5th order).
 
     Raises on a failed solve (diffrax's message) and on non-finite results, also under jit.
+    Compilation: parameters, times and initial temperatures are traced (new values of the
+    same shapes reuse the compiled solve); closure type, rtol, atol, solver and max_steps
+    are compile-time constants (a new value compiles once more).
     """
     check_range("T_tr0", T_tr0, 0.0, np.inf, low_open=True, high_open=True)
     check_range("T_rot0", T_rot0, 0.0, np.inf, high_open=True)
