@@ -172,3 +172,14 @@ def test_help_states_units_and_defaults(capsys):
     for w in ["velocity/sqrt(time)", "default 0.95", "default 0.4", "default 0.5", "default 0.34",
               "default 2/5", "'inf' allowed", "T_rot(0) >= 0 (default 0)", "t,T_tr,T_rot", "diameter"]:
         assert w in text, w
+
+
+@pytest.mark.parametrize("argv", [["theory", "--rn", "abc"], ["theory", "--closure", "nonsense"], ["simulate"]])
+def test_usage_errors_are_one_line_exit_2(argv, capsys):
+    # argparse's own errors (unparsable number, unknown choice, missing argument) follow the
+    # same contract as ParameterError: exit status 2 and exactly one line on stderr.
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "error" in err

@@ -19,7 +19,7 @@ SUBCOMMANDS = ["theory", "simulate", "scenes", "fit", "sweep"]
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _OneLineErrorParser(
         prog="roughgas",
         description="Driven granular gases of rough, inelastic, frictional spheres. "
         "Units: diameter, particle mass and k_B = 1 unless stated; temperatures are energies per degree of freedom.",
@@ -31,8 +31,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class _ArgumentError(Exception):
-    pass
+class _OneLineErrorParser(argparse.ArgumentParser):
+    """argparse parser whose usage errors are one stderr line (exit 2), like ParameterError."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def main(argv=None) -> int:
