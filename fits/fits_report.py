@@ -19,6 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
+try:
+    from roughgas.meanfield import closure_names
+
+    HAVE_COULOMB = "coulomb" in closure_names()
+except ImportError:  # pragma: no cover
+    HAVE_COULOMB = False
+
 FIGS = {
     "fig1": ("Fig. 1", "r_n = 0.95, mu = inf"),
     "fig2": ("Fig. 2", "r_n = 0.95, mu = 0.5"),
@@ -41,11 +48,11 @@ def _rt_avg(rn, rtm, mu):
     return float(impact_averaged_tangential_restitution(CollisionRule(rn, rtm, mu)))
 
 
-def _discrepancy(run, scene):
+def _discrepancy(run, scene, closure="paper"):
     from roughgas import meanfield as mf
 
     t = run.t - run.t[0]
-    c = mf.solve(run.params, t, T_tr0=float(run.T_tr[0]), T_rot0=float(run.T_rot[0]), closure="paper")
+    c = mf.solve(run.params, t, T_tr0=float(run.T_tr[0]), T_rot0=float(run.T_rot[0]), closure=closure)
     T_tr, T_rot = np.asarray(c.T_tr), np.asarray(c.T_rot)
     out = {}
     m = (t > 0) & (run.T_tr > 0)
@@ -84,6 +91,13 @@ def analyse_engine(engine_dir, log):
         row.update(fitB_rtm=b.estimates["rtm"], fitB_mu=b.estimates["mu"], fitB_se=b.standard_errors,
                    fitB_rt=b.r_t_eff[0], fitB_rt_se=b.r_t_eff_se[0], fitB_identifiable=b.identifiability["identifiable"],
                    fitB_verdict=b.identifiability["summary"], fitB_chi2_dof=b.chi2_per_dof)
+        if HAVE_COULOMB:
+            dc, _ = _discrepancy(run, scene, "coulomb")
+            row.update({f"coulomb_{k}": v for k, v in dc.items()})
+            cf = F.fit(run, "rtm,mu", "coulomb", start={"rtm": 0.0, "mu": 1.0})
+            row.update(fitC_rtm=cf.estimates["rtm"], fitC_mu=cf.estimates["mu"], fitC_se=cf.standard_errors,
+                       fitC_verdict=cf.identifiability["summary"], fitC_identifiable=cf.identifiability["identifiable"],
+                       fitC_chi2_dof=cf.chi2_per_dof, fitC_at_bounds=cf.at_bounds, fitC_rms=cf.rms_log_residual[0])
         curves[d.name] = dict(data=(run.t, run.T_tr, run.T_rot), mf_true=mf_true, fitA=a.curves()[0],
                               ss=F.steady_states(a)[0], scene=scene)
         rows.append(row)
@@ -169,6 +183,23 @@ def _table(rows):
     return head + "\n".join(lines) + "\n"
 
 
+def _table_coulomb(rows):
+    head = ("| scene | r_t^m true | mu true | rms log T_tr / T_rot at truth (coulomb) | late T_tr, R sim/MF (coulomb) "
+            "| r_t^m fit C | mu fit C | verdict | chi2/dof (fit C) |\n|---|---|---|---|---|---|---|---|---|\n")
+    lines = []
+    for r in rows:
+        if "fitC_rtm" not in r:
+            continue
+        se = r["fitC_se"]
+        lines.append(
+            f"| {r['scene']} | {_f(r['rtm'], 2)} | {_f(r['mu'], 2)} | {_f(r['coulomb_rms_log_T_tr'])} / "
+            f"{_f(r['coulomb_rms_log_T_rot'])} | {_f(r['coulomb_late_T_tr_ratio'])}, {_f(r['coulomb_late_R_ratio'])} "
+            f"| {_f(r['fitC_rtm'])} +- {_f(se['rtm'])} | {_f(r['fitC_mu'])} +- {_f(se['mu'])} "
+            f"| {'identified' if r['fitC_identifiable'] else 'unidentifiable'}{' (mu at bound)' if 'mu' in r['fitC_at_bounds'] else ''} "
+            f"| {_f(r['fitC_chi2_dof'], 2)} |")
+    return head + "\n".join(lines) + "\n" if lines else ""
+
+
 def report(runs_dir, out_dir, engines, log=print):
     runs_dir, out_dir = Path(runs_dir), Path(out_dir)
     results = {}
@@ -205,6 +236,12 @@ def readme(results):
                 f"\nJoint fit of the Fig. 3c-d runs ({', '.join(joint['scenes'])}; truth r_t^m = 0.4, mu = 0.5): "
                 f"r_t^m = {_f(joint['rtm'])} +- {_f(se['rtm'])}, mu = {_f(joint['mu'])} +- {_f(se['mu'])}; "
                 f"{joint['verdict']}; chi2/dof = {_f(joint['chi2_dof'], 2)}.\n")
+        tc = _table_coulomb(rows)
+        if tc:
+            parts.append("\nThe coulomb closure (meanfield 'coulomb': Gaussian averages with the per-collision Coulomb "
+                         "r_t) at the true parameters, and fit C: (r_t^m, mu) free with that closure, one run at a time "
+                         "(this closure depends on r_t^m and mu separately).\n\n")
+            parts.append(tc)
         figs = " ".join(f"![{f}]({f}_{engine}.png)" for f in ("fig1", "fig2", "fig3"))
         parts.append(f"\n{figs}\n")
     parts.append(FOOTER)

@@ -10,7 +10,7 @@ with several r_n), phi = 0.34, xi0 = 1, equilibration 5, duration 20, samples ev
 soft-sphere simulator (roughgas.simulate) runs Fig. 1 at --N1 particles (default 11025, the
 paper's N) and Figs. 2-3 at --N particles (default 2000: the 2-core machine's budget); the
 DSMC engine (roughgas.dsmc: the homogeneous, molecularly chaotic gas the MF theory assumes)
-runs every scene at --N-dsmc (default 4000) as a reference that separates the closure's errors
+runs every scene at --N-dsmc (default 11025) as a reference that separates the closure's errors
 from those of spatial correlations.
 Run directories: fits/runs/<engine>/<scene>/ (temperatures.csv, meta.json, temperatures.png,
 as `roughgas simulate` writes them; `roughgas fit fits/runs/soft/<scene>` refits one).
@@ -35,7 +35,7 @@ def paper_scenes():
     return [s for s in list_scenes() if s.startswith(("paper-fig1-", "paper-fig2-", "paper-fig3-"))]
 
 
-def scene_for(name, engine, N1, N, N_dsmc=4000):
+def scene_for(name, engine, N1, N, N_dsmc=11025):
     from roughgas.scenes import load_scene
 
     scene = load_scene(name)
@@ -51,7 +51,7 @@ def _key(scene):
     return (scene.particles.N, c.normal_restitution, c.max_tangential_restitution, c.friction, scene.protocol.seed)
 
 
-def simulate(engines, N1, N, log=print, runs=RUNS, only=None, duration=None, N_dsmc=4000):
+def simulate(engines, N1, N, log=print, runs=RUNS, only=None, duration=None, N_dsmc=11025):
     import importlib
 
     from roughgas.output import write_run
@@ -91,7 +91,7 @@ def main(argv=None):
     p.add_argument("--stage", choices=["all", "simulate", "fit"], default="all")
     p.add_argument("--engines", default="soft,dsmc", help="comma-separated: soft,dsmc (default both)")
     p.add_argument("--N1", type=int, default=11025, help="N for the soft-sphere Fig. 1 runs (default 11025)")
-    p.add_argument("--N-dsmc", type=int, default=4000, help="N for every DSMC run (default 4000)")
+    p.add_argument("--N-dsmc", type=int, default=11025, help="N for every DSMC run (default 11025)")
     p.add_argument("--N", type=int, default=2000, help="N for the soft-sphere Figs. 2-3 runs (default 2000)")
     p.add_argument("--runs", type=Path, default=RUNS, help="run directories (default fits/runs)")
     p.add_argument("--only", help="comma-separated scene names, run in this order (default all paper scenes)")
