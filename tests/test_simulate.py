@@ -266,9 +266,11 @@ def _block_mean_err(x, blocks=4):
     return float(np.mean(m)), float(np.std(m, ddof=1) / math.sqrt(blocks))
 
 
-def _dilute(rtm, n_tc, contact_factor=1.0):
-    """phi = 0.05, N = 1000, r_n = 0.95, mu = inf, started at the MF temperature; returns
-    (run, steady state, MF T_tr with the (1 - 1/N) driving power, t_c)."""
+def _dilute(rtm, n_tc):
+    """phi = 0.05, N = 1000, r_n = 0.95, mu = inf, started at the MF steady state (T_tr from the
+    lattice, T_rot through initial_spin_temperature: the smooth equilibration keeps spins), so
+    there is no transient to discard beyond t_c / 2. Returns (run, steady state, MF T_tr with
+    the (1 - 1/N) driving power, t_c)."""
     base = load_scene("dilute").replace(**{
         "particles.N": 1000, "collision.max_tangential_restitution": rtm, "collision.normal_restitution": 0.95,
         "collision.friction": "inf",
@@ -277,62 +279,36 @@ def _dilute(rtm, n_tc, contact_factor=1.0):
     t_c = float(ss.t_c)
     t_eq = float(ss.T_tr_eq) * (1.0 - 1.0 / 1000) ** (2.0 / 3.0)  # T_eq ~ (driving power)^(2/3)
     over = {
-        "protocol.initial_temperature": t_eq, "protocol.equilibration_time": 2.0 / float(ss.omega),
+        "protocol.initial_temperature": t_eq, "protocol.initial_spin_temperature": float(ss.R) * t_eq,
+        "protocol.equilibration_time": 2.0 / float(ss.omega),
         "protocol.duration": n_tc * t_c, "protocol.sample_interval": t_c / 20, "numerics.chunk_time": t_c,
     }
-    if contact_factor != 1.0:
-        over["numerics.contact_time"] = contact_factor * sim.default_contact_time(base.replace(**over))
     return sim.run(base.replace(**over)), ss, t_eq, t_c
 
 
 N_TC = 20 if FULL else 3
 
 
-@pytest.fixture(scope="module")
-def dilute_rough():
-    return _dilute(0.4, N_TC)
-
-
 @pytest.mark.physics
 @pytest.mark.parametrize("rtm", [-1.0, 0.4])
-def test_dilute_steady_temperature_matches_mean_field(rtm, dilute_rough):
-    """phi = 0.05, N = 1000, r_n = 0.95, mu = inf: molecular chaos holds, so T_tr follows the MF
-    closed form (constant closure) with the driving power m xi0^2 (1 - 1/N).
+def test_dilute_steady_state_matches_mean_field(rtm):
+    """phi = 0.05, N = 1000, r_n = 0.95, mu = inf: molecular chaos holds, so T_tr and R follow the
+    MF closed form (constant closure) with the driving power m xi0^2 (1 - 1/N).
 
-    The run starts at the MF temperature, skips 1 t_c (the T_rot transient) and averages the
-    rest in 4 blocks. Tolerance: 3 block standard errors + 2% (contact time: nu t_n ~ 0.25%;
-    non-Gaussian corrections ~1%; the soft-sphere r_t deficit below moves gamma by < 1%).
-    Measured (CI size, 2 t_c averaged): rtm = 0.4: -0.45% +- 1.1%.
-    CI runs 3 t_c; ROUGHGAS_FULL=1 runs 20 t_c.
+    Averages over t >= t_c / 2 in 4 blocks (block errors underestimate the correlated noise
+    of T_tr, correlation time ~ t_c, by up to ~sqrt(2): covered by the 3 sigma). Systematic
+    allowances: T_tr 2% (nu t_n ~ 0.25%, non-Gaussian corrections ~1%); R 5%: event-driven
+    runs sit 2-3% below B/C (PHYSICS.md) and near-grazing soft contacts return r_t below
+    r_t^m (benchmarks/contact: <r_t> = 0.386 instead of 0.4 at g t_n / d = 0.01, i.e. R -2%).
+    CI runs 3 t_c, ROUGHGAS_FULL=1 20 t_c.
     """
-    r, ss, t_eq, t_c = dilute_rough if rtm == 0.4 else _dilute(rtm, N_TC)
-    keep = r.t >= t_c
+    r, ss, t_eq, t_c = _dilute(rtm, N_TC)
+    keep = r.t >= 0.5 * t_c
     T, T_err = _block_mean_err(r.T_tr[keep])
     assert abs(T - t_eq) < 3 * T_err + 0.02 * t_eq, (T, T_err, t_eq)
     assert r.info["max_overlap"] < sim.MAX_OVERLAP
     if rtm == -1.0:
         assert np.all(r.T_rot == 0.0)
-
-
-@pytest.mark.physics
-def test_dilute_spin_ratio_approaches_mean_field_as_contacts_stiffen(dilute_rough):
-    """R = T_rot/T_tr of the soft-sphere gas lies *below* the MF B/C = 0.4, and approaches it as
-    t_n -> 0.
-
-    Cause (measured in binary collisions): in a contact at impact angle gamma the centripetal
-    acceleration g_t^2 / d shortens the normal force pulse by a fraction ~ (g t_n / d) tan gamma,
-    so the tangential spring of a near-grazing contact is released before its phase reaches
-    arccos(-r_t^m): r_t(85 deg) = 0.36 at g t_n / d = 1e-3, -0.04 at 1e-2 (target 0.4). In the gas
-    (g t_n / d ~ 0.02 at the default t_n) this lowers the effective r_t to ~0.3, i.e. R by
-    14%; T_tr is insensitive (gamma changes by < 1%). Measured: R/R_MF - 1 = -14% at the
-    default t_n, -7.3% at t_n / 4 (a sqrt(t_n) convergence: 2% would need t_n / 50).
-    Asserted: below MF by more than 3 sigma at the default, and the deficit at t_n / 4 is less
-    than 0.75 of it (the difference is > 3 combined sigma at CI size).
-    """
-    r1, ss, _, t_c = dilute_rough
-    r4, _, _, _ = _dilute(0.4, 2 if not FULL else 8, contact_factor=0.25)
-    R_mf = float(ss.R)
-    R1, e1 = _block_mean_err((r1.T_rot / r1.T_tr)[r1.t >= t_c])
-    R4, e4 = _block_mean_err((r4.T_rot / r4.T_tr)[r4.t >= t_c])
-    assert R1 < R_mf - 3 * e1, (R1, e1, R_mf)
-    assert abs(R4 - R_mf) < 0.75 * abs(R1 - R_mf), (R4, e4, R1, e1)
+    else:
+        R, R_err = _block_mean_err((r.T_rot / r.T_tr)[keep])
+        assert abs(R - float(ss.R)) < 3 * R_err + 0.05 * float(ss.R), (R, R_err, float(ss.R))

@@ -33,8 +33,8 @@ BOX = 10.0
 PHASES = (0.0, 0.25, 0.5, 0.75)
 
 
-def make_collider(steps):
-    dt = T_N / steps
+def make_collider(steps, t_n=T_N, mu=MU):
+    dt = t_n / steps
     spec, _ = nb.allocate(jnp.asarray([[4.0, 5.0], [5.0, 5.0]]), BOX, 1.0, 0.2, pair_capacity=4)
     cfg = ig.Config(spec, 0.5, 1.0, Q, 0.2)
     init, step = ig.make_stepper(cfg)
@@ -51,7 +51,7 @@ def make_collider(steps):
 
         return jax.lax.fori_loop(0, n_steps, body, (s, jnp.asarray([1.0, 0.0])))
 
-    law = ContactLaw.from_restitution(R_N, RTM, MU, T_N, 1.0, Q)
+    law = ContactLaw.from_restitution(R_N, RTM, mu, t_n, 1.0, Q)
 
     def collide(g_t, phase):
         g = np.array([1.0, g_t])
@@ -98,6 +98,12 @@ def main():
         k = int(np.argmax(dev))
         summary[steps] = (dev[k], angles[k])
         print(f"steps/contact {steps}: largest |r_t - min(r_t^C, r_t^m)| = {dev[k]:.3f} at gamma = {angles[k]:.1f} deg")
+    # mu = inf (every contact sticks): the deficit of near-grazing contacts, set by g t_n / d
+    for t_n in (1e-3, 1e-2):
+        collide = make_collider(20, t_n=t_n, mu=math.inf)
+        cols[f"rt_soft_muinf_tn{t_n:g}"] = np.array(
+            [np.mean([collide(math.tan(math.radians(gam)), p)[0] for p in PHASES]) for gam in angles]
+        )
     write_csv_atomic(HERE / "rt_vs_angle.csv", cols)
     g = np.radians(angles)
     w = np.cos(g)  # impact parameter s = sin(gamma) uniform
@@ -109,7 +115,7 @@ def main():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     fine = np.linspace(0.5, 89.5, 400)
     ax.plot(fine, [float(collision.tangential_restitution(rule, 1.0, math.tan(math.radians(a)))) for a in fine],
             "k-", label="hard sphere min(r_t^C, r_t^m)")
@@ -120,6 +126,13 @@ def main():
     ax.set_ylabel("r_t = -g_ct' / g_ct")
     ax.set_title(f"r_n = {R_N}, r_t^m = {RTM}, mu = {MU}, q = {Q}")
     ax.legend(fontsize=7)
+    ax2.axhline(RTM, color="k", label="hard sphere (mu = inf): r_t^m")
+    for t_n, mk in ((1e-3, "x"), (1e-2, "o")):
+        ax2.plot(angles, cols[f"rt_soft_muinf_tn{t_n:g}"], mk, ms=4, label=f"soft sphere, g t_n / d = {t_n:g}")
+    ax2.set_xlabel("impact angle gamma [deg]")
+    ax2.set_ylabel("r_t")
+    ax2.set_title(f"mu = inf, r_n = {R_N}, r_t^m = {RTM}: grazing contacts end early")
+    ax2.legend(fontsize=7)
     fig.tight_layout()
     save_figure_atomic(fig, HERE / "rt_vs_angle.png", dpi=120)
 
