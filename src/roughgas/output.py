@@ -191,7 +191,7 @@ def measured_steady_state(result: RunResult, fraction: float = 0.5, N: int | Non
         out["collision_frequency"] = float(2.0 * (coll[-1] - coll[0]) / (N * (tw[-1] - tw[0])))
     out["method"] = (
         "means over the window; errors by Flyvbjerg-Petersen blocking with the pyblock "
-        "criterion B^3 > 2 n (s_B/s_1)^4 (Lee et al. PRE 83, 066706), or where no level qualifies "
+        "criterion B^3 > 2 n (s_B/s_0)^4 (Lee et al. PRE 83, 066706; s_0 unblocked), or where no level qualifies "
         "(block_size 0) sd sqrt(2 tau_int / n) with Sokal's windowed tau_int; R's error by the delta "
         "method on T_rot - R T_tr"
     )
@@ -270,9 +270,9 @@ def write_run(directory, scene, result: RunResult, *, steady_fraction: float = 0
     directory.mkdir(parents=True, exist_ok=True)
     t = np.asarray(result.t, dtype=float)
     columns = {"t": t, "T_tr": result.T_tr, "T_rot": result.T_rot, "collisions": result.collisions}
-    observables = dict(result.info.get("observables", {}))
-    if "T_tr_local" in observables:
-        columns["T_tr_local"] = observables["T_tr_local"]
+    local = result.info.get("observables", {}).get("T_tr_local")
+    if local is not None:
+        columns["T_tr_local"] = local
     write_csv_atomic(directory / "temperatures.csv", columns)
 
     steady = measured_steady_state(result, steady_fraction, N=scene.particles.N)
@@ -313,9 +313,9 @@ def _plot_run(path, scene, result: RunResult, theory: dict) -> None:
                            style="x", **scale))
     params = driven_meanfield_params(scene)
     ts = np.linspace(0.0, max(float(t[-1]), 0.0), 400)
-    T0, R0 = float(np.asarray(result.T_tr)[0]), float(np.asarray(result.T_rot)[0])
+    T_tr0, T_rot0 = float(np.asarray(result.T_tr)[0]), float(np.asarray(result.T_rot)[0])
     for closure in theory:
-        curves = solve(params, ts, T_tr0=T0, T_rot0=max(R0, 0.0), closure=closure)
+        curves = solve(params, ts, T_tr0=T_tr0, T_rot0=max(T_rot0, 0.0), closure=closure)
         series.append(dict(t=ts, T_tr=np.asarray(curves.T_tr), T_rot=np.asarray(curves.T_rot),
                            label=f"MF ({closure})", style="-", **scale))
     c = scene.collision
