@@ -70,6 +70,9 @@ def run(args) -> int:
           f"(wall {meta.get('wall_s', float('nan')):.1f} s)")
     print(f"  steady T_tr = {s['T_tr']:.5g} +- {s['T_tr_err']:.2g}, T_rot = {s['T_rot']:.5g} +- {s['T_rot_err']:.2g}, "
           f"R = {s['R']:.4g} +- {s['R_err']:.2g}  (t >= {s['window'][0]:g})")
+    if not s["reliable"]:
+        print("  (the window is short against the correlation time: the errors are rough, likely low; "
+              "a longer --duration gives reliable ones)")
     for closure, ss in meta["theory"].items():
         print(f"  MF ({closure}): T_tr_eq = {ss['T_tr_eq']:.5g}, R = {ss['R']:.4g}, t_c = {ss['t_c']:.4g}")
     return 0
