@@ -44,8 +44,14 @@ slip), giving g_ct' = -cos(w_t t_f) g_ct with w_t = sqrt(k_t / m_t); hence
 
 (t_f = t_n for r_n = 1).
 
-The cap reproduces the hard-sphere Coulomb branch r_t^C only approximately (stick-slip inside
-one contact): benchmarks/contact/ compares r_t against impact angle with min(r_t^C, r_t^m).
+Known departures from the hard-sphere rule (measured in benchmarks/contact/):
+
+- finite mu: the cap reproduces the Coulomb branch r_t^C only approximately (stick-slip
+  inside one contact); at r_n = 0.9, r_t^m = 0.4, mu = 0.5 the largest deviation is 0.32 at
+  the branch kink and the impact-averaged <r_t> is 0.277 instead of 0.362.
+- mu = inf: near-grazing contacts end early (the centripetal g_t^2 / d shortens the normal
+  pulse by ~ (g t_n / d) tan gamma), so r_t < r_t^m there; <r_t> = 0.386 for r_t^m = 0.4 at
+  g t_n / d = 0.01. Both vanish only as t_n -> 0.
 
 Units: any consistent set (package default: diameter, particle mass, k_B = 1). Stiffnesses are
 force / length, damping force / velocity, times in time units.
