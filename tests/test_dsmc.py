@@ -28,6 +28,7 @@ N_ODD = 2001
 FINITE_MU = [f"paper-fig2-rtm{x}" for x in ("-0.5", "0", "0.4", "0.7", "1")] + \
     [f"paper-fig3-mu{x}" for x in ("0.1", "0.2", "1")] + [f"paper-fig3-rn{x}" for x in ("0.5", "0.7", "0.8", "0.9")]
 INFINITE_MU = ["paper-fig1-rtm-1", "paper-fig1-rtm0.4", "paper-fig1-rtm1"]
+SAWTOOTH = 0.01  # kick span for the driven elastic run: m xi0^2 s = 0.01 T_tr
 
 
 def _elastic(N, phi, xi0, seed):
@@ -46,7 +47,7 @@ def elastic_runs():
     """
     scenes = [_elastic(N_ODD, 0.34, 0.0, 1), _elastic(N_ODD, 0.05, 0.0, 2), _elastic(N_ODD, 0.34, 1.0, 3)]
     before = dsmc.trace_count()
-    results = dsmc.run_batch(scenes)
+    results = dsmc.run_batch(scenes, kick_sawtooth=SAWTOOTH)
     return scenes, results, dsmc.trace_count() - before
 
 
@@ -89,13 +90,17 @@ def test_driving_energy_input(elastic_runs):
     # Elastic smooth gas with kicks: collisions conserve energy, so T_tr(t) - 1 is the kicks'
     # work, of mean m xi0^2 (1 - 1/N) t. Its fluctuation is dominated by the cross terms
     # sum_i v_i . dv_i, of variance 2 xi0^2 int_0^t T dt' / N = 2 (t + t^2/2) / N (m = xi0 = 1);
-    # every sample within 4.5 standard deviations (201 strongly correlated samples).
+    # every sample within 4.5 standard deviations (201 strongly correlated samples). A sample is
+    # the mean over the last kick span s (the saw-tooth mid-point), so it lags the kicks' work
+    # by (1 - 1/N) s / 2 <= SAWTOOTH T / 2 (s = SAWTOOTH T_tr / (m xi0^2), or the shorter tile).
     scenes, results, _ = elastic_runs
     r = results[2]
     N = scenes[2].particles.N
     expected = 1.0 + (1.0 - 1.0 / N) * r.t
     sd = np.sqrt(2.0 * (r.t + r.t**2 / 2.0) / N)
-    assert np.all(np.abs(r.T_tr - expected) <= 4.5 * sd + 1e-12), np.max(np.abs(r.T_tr - expected) / np.maximum(sd, 1e-9))
+    lag = SAWTOOTH * expected / 2.0
+    dev = np.abs(r.T_tr - expected)
+    assert np.all(dev <= 4.5 * sd + lag + 1e-12), np.max(dev / np.maximum(sd, 1e-9))
     assert np.all(r.T_rot == 0.0)
 
 
@@ -106,7 +111,8 @@ def test_one_compilation_for_all_chunks(elastic_runs):
     _, _, traces = elastic_runs
     assert traces <= 1
     before = dsmc.trace_count()
-    dsmc.run_batch([_elastic(N_ODD, 0.2, 0.5, 7), _elastic(N_ODD, 0.3, 0.0, 8), _elastic(N_ODD, 0.1, 2.0, 9)])
+    dsmc.run_batch([_elastic(N_ODD, 0.2, 0.5, 7), _elastic(N_ODD, 0.3, 0.0, 8), _elastic(N_ODD, 0.1, 2.0, 9)],
+                   kick_sawtooth=0.2)
     assert dsmc.trace_count() == before
 
 
@@ -114,11 +120,23 @@ def test_momentum_conserved_by_collisions_and_driving():
     sc = load_scene("demo").replace(**{"particles.N": 301})
     state = dsmc._initial_state(sc)
     consts = dsmc._consts(sc, equilibrate=False)
-    step = jax.jit(lambda s: jax.lax.fori_loop(0, 50, lambda i, s: dsmc._step(s, consts, 1e9)[0], s))
-    out = step(state)
+    n_cand = dsmc._n_candidates(state.v.shape[0], 0.5)
+
+    def steps_then_kick(i, c):
+        s, vmax2 = c
+        s, vmax2, _ = dsmc._collide_step(s, consts, vmax2, 1e9, n_cand)
+        # the tracked majorant stays a bound on every speed (exact NTC acceptance)
+        vmax2 = jnp.where(dsmc._speed2_bound(s.v) <= vmax2, vmax2, jnp.nan)
+        s = jax.lax.cond(i % 5 == 4, lambda s: dsmc._kick(s, consts, 0.01), lambda s: s, s)
+        return s, jnp.where(i % 5 == 4, dsmc._speed2_bound(s.v), vmax2)
+
+    run = jax.jit(lambda s: jax.lax.fori_loop(0, 100, steps_then_kick, (s, dsmc._speed2_bound(s.v))))
+    out, vmax2 = run(state)
     p0 = np.sum(np.asarray(state.v), axis=0)
     p1 = np.sum(np.asarray(out.v), axis=0)
     assert int(out.collisions) > 1000
+    assert np.isfinite(float(vmax2))
+    assert not np.allclose(np.asarray(out.v), np.asarray(state.v))  # collisions and kicks happened
     np.testing.assert_allclose(p1, p0, atol=1e-12)
     # the ghost of the odd N stays at rest
     np.testing.assert_array_equal(np.asarray(out.v)[int(out.ghost)], 0.0)
@@ -233,6 +251,8 @@ def test_bad_input_raises_parameter_error():
         dsmc.run_batch([_small(), _small(**{"particles.N": 600})])
     with pytest.raises(ParameterError, match="dt_factor"):
         dsmc.run(_small(), dt_factor=1.5)
+    with pytest.raises(ParameterError, match="kick_sawtooth"):
+        dsmc.run(_small(), kick_sawtooth=0.0)
     with pytest.raises(ParameterError, match="at least one"):
         dsmc.run_batch([])
 

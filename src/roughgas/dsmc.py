@@ -15,27 +15,38 @@ sqrt(pi T_tr / m) for Maxwellian velocities (n = N / L^2 = 4 phi / (pi sigma^2),
 Verlet-Levesque contact value). Given a collision, the impact parameter b = sin(angle(n, g))
 is uniform on (-1, 1).
 
-Step (time step dt, no-time-counter scheme with a state-dependent majorant):
-  1. g_max = 2 max_i |v_i| bounds every |v_i - v_j|; dt = k f / (c g_max), c = 2 n sigma chi,
-     k = ``dt_factor`` (default ``DEFAULT_DT_FACTOR`` = 0.5: at k = 1 the fastest particles,
-     which collide with probability ~k per step but at most once, bias T_tr by ~1%),
-     f = 2 floor(N/2) / N (the fraction of particles tested per step); the last step of a
-     sample interval is shortened to land on the sample time.
-  2. Pairing: the particles are split into halves A, B; B is rotated by a random offset and
-     particle k of A is paired with particle k of B. Every particle is thus tested once per
-     step, and a given pair with probability 2/N; A and B are re-mixed by a random rotation
-     of the whole array every sample interval. (Pairs never straddle the halves within a
-     step; both halves are samples of the same distribution, so the collision integral is
-     unchanged.) An odd N carries one inert ghost particle (v = w = 0, never kicked, never
-     collides): its partner, a random particle of the other half, sits the step out.
-  3. Each pair collides with probability P = c |g| dt / f <= k (one uniform U: collide if
-     U < P, and then b = 2 U / P - 1 is the impact parameter, uniform given acceptance).
-  4. Driving: v_i += xi0 sqrt(dt) (z_i - mean z), z_i ~ N(0, 1) per component (Box-Muller).
-     Momentum is conserved; the energy input is m xi0^2 (1 - 1/N) per particle per time.
+Step (Bird's no-time-counter scheme with an exact, tracked majorant):
+  1. Pairing: the particles are split into halves A, B (M / 2 each); a step draws a block of
+     n_c = round(dt_factor M / 2) candidate pairs: particles sa + j of A and sb + j of B
+     (indices mod M / 2, j < n_c, sa and sb uniform), so the candidates are disjoint and each
+     A-B pair is a candidate with the same probability; at dt_factor = 1 every particle is
+     tested once per step (B rotated against A; no gathers). A and B are re-mixed by a random
+     rotation of the whole array every sample interval. (Pairs never straddle the halves
+     between re-mixes; both halves are samples of the same distribution, so the collision
+     integral is unchanged.) An odd N carries one inert ghost particle (v = w = 0, never
+     kicked, never collides): a candidate pair containing it is rejected.
+  2. Majorant: G = 2 sqrt(B), B >= max_i |v_i|^2, bounds every |v_i - v_j| exactly. B is
+     recomputed after every kick and only raised (by the new speeds of the colliding pairs)
+     between kicks, so it stays a bound without an O(N) reduction per step.
+  3. dt = 2 n_c q / (N c G), c = 2 n sigma chi, q = 1 - (M - N) / (M / 2) the fraction of
+     candidates without the ghost; each candidate collides with probability P = |g| / G <= 1
+     (one uniform U: collide if U < P, and then b = 2 U / P - 1 is the impact parameter,
+     uniform given acceptance). The last step of a sample interval is shortened to land on
+     the sample time (P scaled by the same factor). A particle collides with probability
+     ~ dt_factor <|g|> / G ~ 0.2 dt_factor per step (at most once); default dt_factor
+     ``DEFAULT_DT_FACTOR``.
+  4. Driving: after the collision steps covering a span s (m xi0^2 s = ``kick_sawtooth`` x
+     T_tr, default ``KICK_SAWTOOTH``, and the interval always ends with one),
+     v_i += xi0 sqrt(s) (z_i - mean z), z_i ~ N(0, 1) per component (Box-Muller). This injects
+     exactly the power of kicks every step, m xi0^2 (1 - 1/N) per particle, with momentum
+     conserved; T_tr becomes a saw-tooth of relative height kick_sawtooth. Since the cooling
+     rate ~ T_tr^{3/2} is smooth, a saw-tooth of relative height h shifts the mean T_tr by
+     O(h^2) (~ h^2 / 48 ~ 5e-5 at h = 0.05, far below the statistical errors; measured in
+     benchmarks/engines/throughput.md).
 
-Sampling. Collisions then kick (Lie splitting) makes T_tr a saw-tooth of height m xi0^2 dt;
-samples report its mid-point, T_tr(after the last kick) - m xi0^2 (1 - 1/N) dt_last / 2
-(the expected value of T_tr half-way through the last kick: the Strang-splitting sample).
+Sampling. Each sample interval ends with a kick; samples report the saw-tooth's mid-point,
+T_tr(after the last kick) - m xi0^2 (1 - 1/N) s_last / 2 (s_last: the span the last kick
+covered; the expected value of T_tr half-way through it).
 
 Protocol (the paper's, as in ``roughgas.simulate``): velocities Gaussian at the scene's
 initial_temperature (mean removed, rescaled to it exactly), spins Gaussian at
@@ -43,8 +54,9 @@ initial_spin_temperature; equilibrate for equilibration_time with r_n = 1, r_t^m
 driving; at t = 0 switch the scene's collision rule and driving on; sample every
 sample_interval up to duration.
 
-Random numbers: a counter-based SplitMix64 stream, u_k = mix(base + k * 0x9E3779B97F4A7C15)
-with base = mix(seed) and k = (step, slot), so a run is a pure function of (scene, seed), a
+Random numbers: counter-based SplitMix64 streams, u_k = mix(base + k * 0x9E3779B97F4A7C15)
+with base = mix(seed) (collision steps; kicks and re-mixes use base xor a constant) and
+k = (step, slot), so a run is a pure function of (scene, seed), a
 resumed run continues the identical trajectory, and vmapped scenes draw independent streams.
 
 Scene fields used: all of [particles], [collision], [driving], [protocol]; of [numerics] only
@@ -78,10 +90,11 @@ from .output import RunResult
 
 __all__ = ["run", "run_batch", "DSMCState", "trace_count", "CHECKPOINT_NAME", "DEFAULT_DT_FACTOR"]
 
-#: dt = DEFAULT_DT_FACTOR x the majorant limit f / (c g_max). Measured (8 seeds x 90 time
-#: units, N = 2000, paper Fig. 1/2 sets at r_t^m = 0.4): at factor 1 the steady T_tr is 0.7-1.0%
-#: low and R 0.9% high; factors 0.5 and 0.25 agree within 0.1% (T_tr) and 0.3% (R).
-DEFAULT_DT_FACTOR = 0.5
+#: fraction of the M / 2 A-B pairs drawn as NTC candidates per step (see the module docstring).
+DEFAULT_DT_FACTOR = 0.05
+
+#: relative height of the driving saw-tooth: kicks come every span with m xi0^2 span = this x T_tr.
+KICK_SAWTOOTH = 0.1
 
 #: file name of the checkpoint written into ``checkpoint_dir``.
 CHECKPOINT_NAME = "dsmc_checkpoint.npz"
@@ -89,6 +102,7 @@ CHECKPOINT_NAME = "dsmc_checkpoint.npz"
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
+_KICK_STREAM = np.uint64(0x3C6EF372FE94F82B)
 _IGNORED_NUMERICS = ("contact_time", "steps_per_contact", "skin", "neighbor_capacity")
 
 
@@ -154,7 +168,8 @@ class DSMCState(NamedTuple):
     """Engine state (a pytree; a leading axis under ``run_batch``).
 
     v: velocities (N, 2); w: spins (N,); step: steps taken (uint64, the RNG counter);
-    collisions: collisions since the counter was reset; last_dt: the last step's dt;
+    collisions: collisions since the counter was reset; last_dt: the time span the last kick
+    covered [time];
     ghost: for odd N, the index of an inert extra particle (v = w = 0) that keeps the arrays
     even (None for even N).
     """
@@ -171,7 +186,7 @@ class _Consts(NamedTuple):
     rule: CollisionRule
     xi0: jnp.ndarray
     rate: jnp.ndarray  # c = 2 n sigma chi [1 / length]: a tested pair collides with P = c |g| dt / f
-    dt_factor: jnp.ndarray  # dt = dt_factor f / (c g_max), so P <= dt_factor <= 1
+    kick_sawtooth: jnp.ndarray  # kick span: m xi0^2 span = kick_sawtooth T_tr
     radius: jnp.ndarray
     mass: jnp.ndarray
     inertia: jnp.ndarray
@@ -186,9 +201,10 @@ def trace_count() -> int:
     return _TRACES["advance"]
 
 
-def _stride(N: int) -> int:
-    """RNG slots per step: shift, swap, spare x2, N//2 acceptance uniforms, N kick words."""
-    return N + N // 2 + 4
+def _n_candidates(M: int, dt_factor: float) -> int:
+    """Candidate pairs per collision step: a fraction ``dt_factor`` of the M / 2 A-B pairs."""
+    half = M // 2
+    return max(1, min(half, int(round(dt_factor * half))))
 
 
 def _n_real(state: DSMCState) -> int:
@@ -196,73 +212,113 @@ def _n_real(state: DSMCState) -> int:
     return state.v.shape[0] - (0 if state.ghost is None else 1)
 
 
-def _step(state: DSMCState, consts: _Consts, remaining):
-    """One DSMC step of length min(dt_majorant, remaining); returns (state, dt)."""
+def _speed2_bound(v):
+    """max_i |v_i|^2 (float64) [velocity^2]: G = 2 sqrt(bound) majorises every |v_i - v_j|."""
+    return jnp.max(jnp.sum(v.astype(jnp.float64) ** 2, axis=-1))
+
+
+def _collide_step(state: DSMCState, consts: _Consts, vmax2, remaining, n_cand: int):
+    """One NTC collision step of length min(dt_ntc, remaining); returns (state, vmax2, dt).
+
+    ``vmax2`` >= max_i |v_i|^2 on entry (a tracked bound, exact: it only grows between the
+    O(N) recomputations after each kick) and on exit.
+    """
     v, w = state.v, state.w
     dtype = v.dtype
     M = v.shape[0]  # even: N, or N + 1 with a ghost (v = w = 0, never collides, never kicked)
     N = _n_real(state)
     half = M // 2
-    frac = (N - (M - N)) / N  # fraction of real particles tested per step (the ghost's partner sits out)
-    rng_first = state.step * np.uint64(_stride(M))
-    u = _uniforms(consts.base, rng_first, 4 + half)
+    # fraction of candidate pairs without the ghost (the ghost is in one half: 1 / half of them)
+    q = 1.0 - (M - N) / half
+    u = _bits(consts.base, state.step * np.uint64(n_cand + 2), n_cand + 2)
+    sa = ((u[0] >> np.uint64(11)).astype(jnp.float64) * (2.0**-53) * half).astype(jnp.int32)
+    sb = ((u[1] >> np.uint64(11)).astype(jnp.float64) * (2.0**-53) * half).astype(jnp.int32)
+    U = ((u[2:] >> np.uint64(11)).astype(jnp.float64) + 0.5) * (2.0**-53)
 
-    vmax = jnp.sqrt(jnp.max(jnp.sum(v.astype(jnp.float64) ** 2, axis=-1)))
-    g_max = 2.0 * vmax
-    dt_full = jnp.where(g_max > 0, consts.dt_factor * frac / (consts.rate * jnp.where(g_max > 0, g_max, 1.0)), jnp.inf)
+    g_max = 2.0 * jnp.sqrt(vmax2)
+    safe_g = jnp.where(g_max > 0, g_max, 1.0)
+    dt_full = jnp.where(g_max > 0, 2.0 * n_cand * q / (N * consts.rate * safe_g), jnp.inf)
     dt = jnp.minimum(dt_full, remaining)
+    # a candidate collides with probability P = (dt / dt_full) |g| / g_max <= 1
+    g_eff = (safe_g * jnp.where(dt > 0, dt_full / jnp.where(dt > 0, dt, 1.0), jnp.inf)).astype(dtype)
 
-    # rotate half B by a random offset; particle k of A meets particle k of B (the halves are
-    # re-mixed by a random rotation of the whole array once per sample interval, ``_remix``)
-    shift = jnp.minimum((u[0] * half).astype(jnp.int32), half - 1)
-    va, wa = v[:half], w[:half]
-    vb = jnp.roll(v[half:], shift, axis=0)
-    wb = jnp.roll(w[half:], shift)
-    ghost = None
-    if state.ghost is not None:
-        gi = state.ghost
-        ghost = jnp.where(gi < half, gi, half + (gi - half + shift) % half)
-        ghost_pair = jnp.where(gi < half, gi, ghost - half)
-
+    j = jnp.arange(n_cand, dtype=jnp.int32)
+    full = n_cand == half  # every A-B pair of a random rotation: static slices and a roll, no gathers
+    if full:
+        shift = (sb - sa) % half
+        ia = j
+        ib = half + (j + shift) % half
+        va, wa = v[:half], w[:half]
+        vb, wb = jnp.roll(v[half:], -shift, axis=0), jnp.roll(w[half:], -shift)
+    else:
+        ia = (sa + j) % half
+        ib = half + (sb + j) % half
+        va, vb, wa, wb = v[ia], v[ib], w[ia], w[ib]
     g = va - vb
     gabs = jnp.sqrt(jnp.sum(g * g, axis=-1))
-    prob = (consts.rate * dt / frac).astype(dtype) * gabs
-    U = u[4 : 4 + half].astype(dtype)
-    accept = U < prob
-    if ghost is not None:
-        accept = accept & (jnp.arange(half) != ghost_pair)
-    b = jnp.where(accept, 2.0 * U / jnp.where(accept, prob, 1.0) - 1.0, 0.0).astype(dtype)
+    x = U.astype(dtype) * g_eff  # accept iff U < |g| / g_eff; then b = 2 U g_eff / |g| - 1
+    accept = x < gabs
+    if state.ghost is not None:
+        accept = accept & (ia != state.ghost) & (ib != state.ghost)
     ok = gabs > 0
-    ghat = g / jnp.where(ok, gabs, 1.0)[:, None]
+    gs = jnp.where(ok, gabs, 1.0)
+    b = jnp.where(accept, 2.0 * x / gs - 1.0, 0.0)
+    ghat = g / gs[:, None]
     cb = jnp.sqrt(jnp.maximum(1.0 - b * b, 0.0))
     normal = cb[:, None] * ghat + b[:, None] * jnp.stack([-ghat[:, 1], ghat[:, 0]], axis=-1)
-    rule = jax.tree_util.tree_map(lambda x: x.astype(dtype), consts.rule)
+    rule = jax.tree_util.tree_map(lambda y: y.astype(dtype), consts.rule)
     va2, vb2, wa2, wb2, _ = collide(rule, va, vb, wa, wb, normal, radius=consts.radius.astype(dtype),
                                     mass=consts.mass.astype(dtype))
     acc2 = accept[:, None]
-    va = jnp.where(acc2, va2, va)
-    vb = jnp.where(acc2, vb2, vb)
-    wa = jnp.where(accept, wa2, wa)
-    wb = jnp.where(accept, wb2, wb)
-    v = jnp.concatenate([va, vb], axis=0)
-    w = jnp.concatenate([wa, wb])
+    va2 = jnp.where(acc2, va2, va)
+    vb2 = jnp.where(acc2, vb2, vb)
+    wa2 = jnp.where(accept, wa2, wa)
+    wb2 = jnp.where(accept, wb2, wb)
+    if full:
+        v = jnp.concatenate([va2, jnp.roll(vb2, shift, axis=0)], axis=0)
+        w = jnp.concatenate([wa2, jnp.roll(wb2, shift)])
+    else:
+        v = v.at[ia].set(va2, unique_indices=True).at[ib].set(vb2, unique_indices=True)
+        w = w.at[ia].set(wa2, unique_indices=True).at[ib].set(wb2, unique_indices=True)
+    vmax2 = jnp.maximum(vmax2, jnp.maximum(_speed2_bound(va2), _speed2_bound(vb2)))
+    new = state._replace(v=v, w=w, step=state.step + jnp.where(dt > 0, np.uint64(1), np.uint64(0)),
+                         collisions=state.collisions + jnp.sum(accept, dtype=jnp.int64))
+    return new, vmax2, dt
 
-    # momentum-conserving Gaussian kicks, variance xi0^2 dt per component (deviates drawn in
-    # float32: 24-bit uniforms, |z| < 5.9; the kick is added in the state's precision)
-    u1, u2 = _uniform_pairs32(consts.base, rng_first + np.uint64(4 + half), M)
+
+def _kick(state: DSMCState, consts: _Consts, span):
+    """Momentum-conserving Gaussian kicks for the time ``span`` since the last kick.
+
+    v_i += xi0 sqrt(span) (z_i - mean z), z_i ~ N(0, 1) per component (Box-Muller; deviates
+    drawn in float32: 24-bit uniforms, |z| < 5.9; the kick is added in the state's precision).
+    The stream slots are keyed by the collision-step counter (at least one step separates two
+    kicks). Returns the state with last_dt = span.
+    """
+    v = state.v
+    dtype = v.dtype
+    M = v.shape[0]
+    N = _n_real(state)
+    u1, u2 = _uniform_pairs32(consts.base ^ _KICK_STREAM, state.step * np.uint64(M), M)
     z1, z2 = _normals(u1, u2)
     z = jnp.stack([z1, z2], axis=-1).astype(dtype)  # mean removed in the state's precision
-    if ghost is not None:
-        z = jnp.where((jnp.arange(M) == ghost)[:, None], 0.0, z)
+    if state.ghost is not None:
+        z = jnp.where((jnp.arange(M) == state.ghost)[:, None], 0.0, z)
         z = z - jnp.sum(z, axis=0) / N
-        z = jnp.where((jnp.arange(M) == ghost)[:, None], 0.0, z)
+        z = jnp.where((jnp.arange(M) == state.ghost)[:, None], 0.0, z)
     else:
         z = z - jnp.mean(z, axis=0)
-    amp = consts.xi0 * jnp.sqrt(dt)
-    v = v + amp.astype(dtype) * z
+    amp = consts.xi0 * jnp.sqrt(span)
+    return state._replace(v=v + amp.astype(dtype) * z, last_dt=span)
 
-    new = DSMCState(v, w, state.step + np.uint64(1), state.collisions + jnp.sum(accept, dtype=jnp.int64), dt, ghost)
-    return new, dt
+
+def _kick_span(state: DSMCState, consts: _Consts):
+    """Time between kicks: m xi0^2 span = kick_sawtooth x T_tr (inf without driving) [time]."""
+    v = state.v.astype(jnp.float64)
+    N = _n_real(state)
+    mean_v = jnp.sum(v, axis=0) / N
+    T_tr = 0.5 * consts.mass * (jnp.sum(v * v) / N - jnp.sum(mean_v**2))
+    power = consts.mass * consts.xi0**2
+    return jnp.where(power > 0, consts.kick_sawtooth * T_tr / jnp.where(power > 0, power, 1.0), jnp.inf)
 
 
 def _temperatures(state: DSMCState, consts: _Consts):
@@ -276,19 +332,54 @@ def _temperatures(state: DSMCState, consts: _Consts):
     return T_tr, T_rot
 
 
-def _advance_interval(state: DSMCState, consts: _Consts, delta):
-    """Advance by exactly ``delta`` [time] (zero steps if delta == 0); returns (state, steps)."""
+def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int):
+    """Advance a batch (leading axis on every leaf) by exactly ``delta`` (B,) [time].
 
-    def cond(c):
-        return c[1] < delta
+    Returns (state, steps (B,)). Each scene's interval is tiled by n_k = ceil(delta / span)
+    equal kick spans s = delta / n_k (span from ``_kick_span`` at the interval's start);
+    collision steps are shortened to land on each kick time k s, and a kick for s follows.
+    Equal spans make the sample taken after the interval's last kick, minus half its expected
+    energy, the saw-tooth's mean (a shorter last tooth would sit above it by (1 - s'/s) h / 2).
 
-    def body(c):
-        s, tau, n = c
-        s, dt = _step(s, consts, delta - tau)
-        tau = jnp.where(dt >= delta - tau, delta, tau + dt)
-        return s, tau, n + 1
+    The loops run over the whole batch with unbatched conditions (any scene still active):
+    a scene that has reached its kick time takes no-op steps (dt = 0: no collision, no RNG
+    slot used) until the others catch up, so every scene follows exactly the trajectory it
+    has alone, and no step costs O(N) (a vmapped while loop would select whole states).
+    """
+    step = jax.vmap(_collide_step, in_axes=(0, 0, 0, 0, None))
+    kick = jax.vmap(_kick)
+    span = jax.vmap(_kick_span)(state, consts)
+    n_k = jnp.where(delta > 0, jnp.maximum(1.0, jnp.ceil(delta / span - 1e-9)), 1.0)
+    s_k = delta / n_k
+    bound = jax.vmap(_speed2_bound)
 
-    state, _, n = jax.lax.while_loop(cond, body, (state, jnp.zeros((), jnp.float64), jnp.zeros((), jnp.int64)))
+    def inner_cond(c):
+        return jnp.any(c[2] < c[3])
+
+    def inner_body(c):
+        s, vmax2, tau, t_kick, k, n = c
+        rem = jnp.maximum(t_kick - tau, 0.0)
+        s, vmax2, dt = step(s, consts, vmax2, rem, n_cand)
+        active = rem > 0
+        tau = jnp.where(active & (dt >= rem), t_kick, tau + dt)
+        return s, vmax2, tau, t_kick, k, n + active
+
+    def outer_cond(c):
+        return jnp.any(c[2] < delta)
+
+    def outer_body(c):
+        s, vmax2, tau, t_kick, k, n = c
+        running = tau < delta
+        t_kick = jnp.where(running, jnp.where(k + 1 >= n_k, delta, (k + 1) * s_k), tau)
+        t0 = tau
+        s, vmax2, tau, t_kick, k, n = jax.lax.while_loop(inner_cond, inner_body, (s, vmax2, tau, t_kick, k, n))
+        kicked = kick(s, consts, tau - t0)
+        s = jax.tree_util.tree_map(lambda a, b: jnp.where(running.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), kicked, s)
+        return s, jnp.where(running, bound(s.v), vmax2), tau, t_kick, k + running, n
+
+    z = jnp.zeros_like(delta)
+    init = (state, bound(state.v), z, z, z, jnp.zeros(delta.shape, jnp.int64))
+    state, _, _, _, _, n = jax.lax.while_loop(outer_cond, outer_body, init)
     return state, n
 
 
@@ -301,24 +392,33 @@ def _remix(state: DSMCState, consts: _Consts):
     return state._replace(v=jnp.roll(state.v, r, axis=0), w=jnp.roll(state.w, r), ghost=ghost)
 
 
-def _advance(state: DSMCState, consts: _Consts, deltas):
-    """Advance through the sample intervals ``deltas`` (K,), returning (state, samples).
+def _advance(state: DSMCState, consts: _Consts, deltas, n_cand: int):
+    """Advance a batch (leading axis B on every leaf) through the sample intervals ``deltas``
+    (B, K), returning (state, samples).
 
-    samples: dict of (K,) arrays T_tr, T_rot [energy], collisions (cumulative), steps.
+    samples: dict of (B, K) arrays T_tr, T_rot [energy], collisions (cumulative), steps.
     """
     _TRACES["advance"] += 1
 
     def one(s, delta):
-        s = _remix(s, consts)
-        s, n = _advance_interval(s, consts, delta)
-        T_tr, T_rot = _temperatures(s, consts)
+        s = jax.vmap(_remix)(s, consts)
+        s, n = _advance_interval(s, consts, delta, n_cand)
+        T_tr, T_rot = jax.vmap(_temperatures)(s, consts)
         return s, {"T_tr": T_tr, "T_rot": T_rot, "collisions": s.collisions, "steps": n}
 
-    return jax.lax.scan(one, state, deltas)
+    state, out = jax.lax.scan(one, state, deltas.T)
+    return state, {k: x.T for k, x in out.items()}
 
 
-_advance_jit = jax.jit(_advance)
-_advance_batch_jit = jax.jit(jax.vmap(_advance))
+def _advance_single(state: DSMCState, consts: _Consts, deltas, n_cand: int):
+    """``_advance`` for one scene (no leading axis): a batch of one."""
+    add = lambda t: jax.tree_util.tree_map(lambda a: a[None], t)  # noqa: E731
+    state, out = _advance(add(state), add(consts), deltas[None], n_cand)
+    return jax.tree_util.tree_map(lambda a: a[0], state), {k: x[0] for k, x in out.items()}
+
+
+_advance_jit = jax.jit(_advance_single, static_argnums=3)
+_advance_batch_jit = jax.jit(_advance, static_argnums=3)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -326,7 +426,7 @@ _advance_batch_jit = jax.jit(jax.vmap(_advance))
 # ----------------------------------------------------------------------------------------------
 
 
-def _consts(scene, *, equilibrate: bool, dt_factor: float = 1.0) -> _Consts:
+def _consts(scene, *, equilibrate: bool, kick_sawtooth: float = None) -> _Consts:
     p, c = scene.particles, scene.collision
     phi = p.area_fraction
     n = 4.0 * phi / (math.pi * p.diameter**2)
@@ -342,7 +442,7 @@ def _consts(scene, *, equilibrate: bool, dt_factor: float = 1.0) -> _Consts:
     return _Consts(
         rule=CollisionRule(*(jnp.asarray(x, f) for x in (rule.normal_restitution, rule.max_tangential_restitution,
                                                           rule.friction, rule.inertia_factor))),
-        xi0=jnp.asarray(xi0, f), rate=jnp.asarray(rate, f), dt_factor=jnp.asarray(dt_factor, f), radius=jnp.asarray(a, f),
+        xi0=jnp.asarray(xi0, f), rate=jnp.asarray(rate, f), kick_sawtooth=jnp.asarray(KICK_SAWTOOTH if kick_sawtooth is None else kick_sawtooth, f), radius=jnp.asarray(a, f),
         mass=jnp.asarray(p.mass, f), inertia=jnp.asarray(p.inertia_factor * p.mass * a * a, f),
         base=jnp.asarray(_seed_base(scene.protocol.seed), jnp.uint64),
     )
@@ -418,7 +518,7 @@ def _save_checkpoint(path: Path, payload: dict) -> None:
 
 
 def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, resume: bool = False,
-              dt_factor: float = DEFAULT_DT_FACTOR) -> list[RunResult]:
+              dt_factor: float = DEFAULT_DT_FACTOR, kick_sawtooth: float = None) -> list[RunResult]:
     """Run several scenes with the same N (and number of samples) as one vmapped computation.
 
     Returns one ``RunResult`` per scene (see ``run``). Scenes may differ in every physical
@@ -427,6 +527,8 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
     scenes = list(scenes)
     _check_batch(scenes)
     check_range("dt_factor", dt_factor, 0.0, 1.0, low_open=True)
+    kick_sawtooth = KICK_SAWTOOTH if kick_sawtooth is None else kick_sawtooth
+    check_range("kick_sawtooth", kick_sawtooth, 0.0, 1.0, low_open=True)
     B = len(scenes)
     batched = B > 1
     advance = _advance_batch_jit if batched else _advance_jit
@@ -442,9 +544,10 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
 
     # elastic smooth equilibration keeps a Maxwellian stationary at any dt (|g| is conserved by
     # each collision: detailed balance), so it runs at the majorant limit
-    consts_eq = prep(_stack([_consts(s, equilibrate=True, dt_factor=1.0) for s in scenes]))
-    consts_run = prep(_stack([_consts(s, equilibrate=False, dt_factor=dt_factor) for s in scenes]))
+    consts_eq = prep(_stack([_consts(s, equilibrate=True, kick_sawtooth=kick_sawtooth) for s in scenes]))
+    consts_run = prep(_stack([_consts(s, equilibrate=False, kick_sawtooth=kick_sawtooth) for s in scenes]))
     state = prep(_stack([_initial_state(s) for s in scenes]))
+    n_cand = _n_candidates(N + N % 2, dt_factor)
 
     # intervals: equilibration (padded with zeros), then the driven sample intervals
     eq = np.zeros((B, n_eq))
@@ -493,7 +596,7 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
         before = trace_count()
         coll_before = int(np.sum(np.asarray(state.collisions)))
         t0 = time.perf_counter()
-        state, out = advance(state, consts, jnp.asarray(deltas if batched else deltas[0]))
+        state, out = advance(state, consts, jnp.asarray(deltas if batched else deltas[0]), n_cand)
         jax.block_until_ready(out)
         elapsed = time.perf_counter() - t0
         if trace_count() > before:
@@ -536,8 +639,10 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
             "collisions_per_s": collisions_per_s,
             "dt": float(duration_i / steps_i) if steps_i else float("nan"),
             "steps": int(steps_i),
-            "time_step": "adaptive: dt = f / (2 n sigma chi g_max), g_max = 2 max|v| (mean dt reported as 'dt')",
+            "time_step": "adaptive NTC: dt = 2 n_c q / (N 2 n sigma chi G), G = 2 max|v| tracked (mean dt reported as 'dt')",
             "dt_factor": dt_factor,
+            "candidates_per_step": n_cand,
+            "kick_sawtooth": kick_sawtooth,
             "batch_size": B,
             "ignored_numerics": [k for k in _IGNORED_NUMERICS if getattr(scene.numerics, k) is not None],
             "dtype": scene.numerics.dtype,
@@ -552,7 +657,7 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
 
 
 def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = False,
-        dt_factor: float = DEFAULT_DT_FACTOR) -> RunResult:
+        dt_factor: float = DEFAULT_DT_FACTOR, kick_sawtooth: float = None) -> RunResult:
     """Simulate one scene with DSMC; returns a ``roughgas.output.RunResult``.
 
     Samples t = 0, sample_interval, ... duration [time] (t = 0 when driving starts): T_tr, T_rot
@@ -560,7 +665,10 @@ def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = Fa
     (wall time of the chunks that compiled, including running them), collisions_per_s (over
     chunks that did not compile), dt (mean time step) and steps, ignored_numerics, dtype.
     With ``checkpoint_dir`` a checkpoint is written there (atomically); ``resume=True``
-    continues from it on the identical trajectory. ``dt_factor`` in (0, 1] shrinks the time
-    step below the majorant limit (for time-step convergence checks).
+    continues from it on the identical trajectory. ``dt_factor`` in (0, 1]: the fraction of the
+    N / 2 pairs drawn as candidates per step (dt is proportional to it); ``kick_sawtooth`` in
+    (0, 1]: the driving saw-tooth's relative height (default ``KICK_SAWTOOTH``). Both are
+    convergence knobs (smaller is more accurate and slower).
     """
-    return run_batch([scene], progress=progress, checkpoint_dir=checkpoint_dir, resume=resume, dt_factor=dt_factor)[0]
+    return run_batch([scene], progress=progress, checkpoint_dir=checkpoint_dir, resume=resume, dt_factor=dt_factor,
+                     kick_sawtooth=kick_sawtooth)[0]
