@@ -129,6 +129,7 @@ class Plan:
     skin: float
     neighbor_capacity: float | None
     local_cells: int
+    mean_free_time: float
 
 
 def prepare(scenes) -> Plan:
@@ -202,6 +203,7 @@ def prepare(scenes) -> Plan:
         skin=skin,
         neighbor_capacity=num.neighbor_capacity,
         local_cells=local,
+        mean_free_time=t_mf,
     )
 
 
@@ -605,6 +607,7 @@ def _run_scenes(scenes, progress=False, checkpoint_dir=None, resume=False) -> li
         law = eng.laws[k]
         info = {
             "engine": "soft-sphere",
+            "N": s.particles.N,
             "seed": s.protocol.seed,
             "wall_s": wall,
             "compile_s": eng.compile_s,
@@ -615,6 +618,7 @@ def _run_scenes(scenes, progress=False, checkpoint_dir=None, resume=False) -> li
             "equilibration_steps": plan.equilibration_steps,
             "steps_per_contact": plan.steps_per_contact,
             "contact_time": plan.contact_time,
+            "contact_time_over_mean_free_time": plan.contact_time / plan.mean_free_time,
             "kick_interval_steps": plan.kick_interval,
             "sampling": "right after a driving kick",
             **law.describe(),
