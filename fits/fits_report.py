@@ -308,6 +308,12 @@ def findings(results):
                    f"closure: r_t^m = {j['rtm']:.3f} +- {j['se']['rtm']:.3f} (input 0.4) but mu = {j['mu']:.3f} +- "
                    f"{j['se']['mu']:.3f} (input 0.5): the paper's <r_t>, which ignores the spins in the sliding test, "
                    f"needs a smaller effective friction to match the sliding the gas really has.\n")
+    js = results.get("soft", {}).get("joint")
+    if js:
+        out.append(f"  The same joint fit to the soft-sphere runs gives r_t^m = {_f(js['rtm'])} +- {_f(js['se']['rtm'])}, "
+                   f"mu = {_f(js['mu'])} +- {_f(js['se']['mu'])} with chi2/dof = {_f(js['chi2_dof'], 1)}: the paper "
+                   f"closure does not describe the soft-sphere r_n series with any one (r_t^m, mu) (at r_n = 0.5 the "
+                   f"soft-sphere T_tr lies 30% above the theory, see the late T_tr column).\n")
     sd, dd = _row(results, "soft", "paper-fig2-rtm0.4"), _row(results, "dsmc", "paper-fig2-rtm0.4")
     if sd and dd:
         out.append(f"* **Soft spheres at finite mu** deviate more than DSMC (r_n = 0.95, mu = 0.5, r_t^m = 0.4: fitted "

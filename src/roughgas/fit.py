@@ -31,7 +31,9 @@ second half). g_k = 1 + 2 sum_{l>=1} rho_l is the statistical inefficiency of th
 (initial positive sequence of their autocorrelation rho_l, g >= 1): correlated samples count
 as 1/g independent ones, so that chi^2 / dof is ~ 1 for a correct model and the standard
 errors below are not overconfident. Samples with T <= 0 (T_rot(0) = 0) and the initial sample
-(unless initial temperatures are free) carry no weight.
+(unless initial temperatures are free) carry no weight. A run whose T_rot is 0 throughout (spins
+at rest: r_t^m = -1 or mu = 0) instead contributes the model's T_rot/T_tr at every sample,
+weighted by 1/(sigma_tr^2 g_tr), so that the theory is held to spins at rest.
 
 Free parameters, by the theory CLI's names, and the coordinates the optimiser sees:
 
@@ -287,6 +289,7 @@ class _Data(eqx.Module):
     base: MeanFieldParams  # fields of shape (R,)
     T0: jnp.ndarray  # (R,) data T_tr at the first sample
     Trot0: jnp.ndarray  # (R,) data T_rot at the first sample
+    rest_weights: jnp.ndarray  # (R, S) weights of T_rot/T_tr = 0 for runs whose spins stay at rest
 
 
 class _Layout(NamedTuple):
@@ -401,8 +404,12 @@ def _model_log_T(theta, data: _Data, layout: _Layout, closure, substeps=None):
 
 
 def _residuals(theta, data, layout, closure):
-    r = jnp.sqrt(data.weights) * (_model_log_T(theta, data, layout, closure) - data.logT)
-    return r.reshape(-1)
+    """Weighted residuals: log T for every weighted sample (R*S*2 entries), then T_rot/T_tr of
+    the model for runs whose measured T_rot is identically 0 (R*S entries, zero elsewhere)."""
+    log_T = _model_log_T(theta, data, layout, closure)
+    r = jnp.sqrt(data.weights) * (log_T - data.logT)
+    rho = jnp.exp(log_T[..., 1] - log_T[..., 0])
+    return jnp.concatenate([r.reshape(-1), (jnp.sqrt(data.rest_weights) * rho).reshape(-1)])
 
 
 def _theta_of_u(u, layout):
@@ -413,7 +420,7 @@ def _theta_of_u(u, layout):
 def _optimize(u0, data, layout, closure, gtol, ftol, max_iter):
     """L-BFGS on chi^2/M in u; returns (u, loss, max|grad|, iterations, reason code)."""
     _TRACES["optimize"] += 1
-    m = jnp.maximum(jnp.sum(data.weights > 0), 1)
+    m = jnp.maximum(jnp.sum(data.weights > 0) + jnp.sum(data.rest_weights > 0), 1)
 
     def f(u):
         r = _residuals(_theta_of_u(u, layout), data, layout, closure)
@@ -586,6 +593,7 @@ def make_problem(runs, free=SHARED_BY_DEFAULT, closure="paper", shared=None, ste
     ts = np.zeros((R, S))
     logT = np.zeros((R, S, 2))
     w = np.zeros((R, S, 2))
+    rest = np.zeros((R, S))
     sigmas = []
     for r, run in enumerate(runs):
         n = run.t.size
@@ -599,8 +607,11 @@ def make_problem(runs, free=SHARED_BY_DEFAULT, closure="paper", shared=None, ste
             if not free_initial:
                 ok[0] = False
             if k == 1 and not ok.any():
-                # No rotational signal at all (r_t^m = -1 or mu = 0 keep spins at rest): T_rot
-                # carries no information on the parameters and gets no weight.
+                # Spins that stay at rest (r_t^m = -1 or mu = 0) have no log T_rot; the data then
+                # say T_rot/T_tr = 0, compared with the model's ratio on an absolute scale: one
+                # sample's error of the ratio is taken equal to the relative error of T_tr
+                # (sigma_tr, with its inefficiency), its order for a ratio of order one.
+                rest[r, 1:n] = 1.0 / (st[0] ** 2 * st[1])
                 st.extend([math.nan, 1.0])
                 continue
             if sig is None:
@@ -620,7 +631,8 @@ def make_problem(runs, free=SHARED_BY_DEFAULT, closure="paper", shared=None, ste
     base = MeanFieldParams(**{f.name: stack(f.name) for f in dataclasses.fields(MeanFieldParams)})
     T0 = np.array([run.T_tr[0] for run in runs])
     Trot0 = np.array([run.T_rot[0] for run in runs])
-    data = _Data(jnp.asarray(ts), jnp.asarray(logT), jnp.asarray(w), base, jnp.asarray(T0), jnp.asarray(Trot0))
+    data = _Data(jnp.asarray(ts), jnp.asarray(logT), jnp.asarray(w), base, jnp.asarray(T0), jnp.asarray(Trot0),
+                 jnp.asarray(rest))
 
     start = dict(start or {})
     u0, scales = [], []
@@ -870,7 +882,8 @@ def fit(
     chi2 = float(np.sum(r**2))
     w = np.asarray(problem.data.weights)
     g_arr = np.array([(s[1], s[3]) for s in problem.sigmas])  # (R, 2) inefficiencies
-    n_eff = float(np.sum((w > 0) / g_arr[:, None, :]))
+    n_eff = float(np.sum((w > 0) / g_arr[:, None, :])) + float(np.sum((np.asarray(problem.data.rest_weights) > 0)
+                                                                       / g_arr[:, :1]))
     P = len(labels)
     interior = [j for j in range(P) if labels[j] not in at_bounds]
     dof = max(n_eff - len(interior), 1.0)
@@ -902,7 +915,7 @@ def fit(
             estimates.setdefault(name, []).append(val)
             errors.setdefault(name, []).append(err)
 
-    res = r.reshape(w.shape)
+    res = r[: w.size].reshape(w.shape)
     rms = []
     for rr_, run in enumerate(problem.runs):
         d = {}
