@@ -1,49 +1,106 @@
 """DSMC throughput: collisions per second after compilation, single scenes and vmapped batches.
 
-    python benchmarks/engines/throughput.py      # writes throughput.md and results/throughput.json
+    python benchmarks/engines/throughput.py                 # the current engine: results/throughput.json
+    git show 51ac806:src/roughgas/dsmc.py > /tmp/dsmc_before.py
+    python benchmarks/engines/throughput.py --engine-file /tmp/dsmc_before.py --tag before
+    XLA_FLAGS=--xla_cpu_multi_thread_eigen=false python benchmarks/engines/throughput.py --tag after_1thread
+    python benchmarks/engines/throughput.py --table         # throughput_table.md from the JSON files
 
-Each configuration runs once to compile, then again timed (wall clock and process CPU time;
-the machine is shared, so CPU time per collision is the steadier number). Scene:
-paper-fig2-rtm0.4 (r_n = 0.95, r_t^m = 0.4, mu = 0.5, phi = 0.34) for 10 time units.
+Each configuration runs once to compile, then REPEATS times timed (wall clock and process CPU
+time; the best of the repeats is kept, with the 1-minute load average at that moment: the
+machine is shared, so CPU time per collision is the steadier number). Scene:
+paper-fig2-rtm0.4 (r_n = 0.95, r_t^m = 0.4, mu = 0.5, phi = 0.34) for 10 time units, no
+equilibration; collisions counted over all scenes of the batch. ``--engine-file`` loads another
+version of roughgas/dsmc.py (the pre-change engine) as ``roughgas._dsmc_other``; its rows use
+its own default dt_factor.
 """
 
 from __future__ import annotations
 
+import argparse
+import importlib.util
+import json
 import os
+import sys
 import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+REPEATS = 3
+CONFIGS = ((11025, 1), (11025, 8), (1000, 32), (2000, 1))  # (N, batch)
+
+
+def _engine(path):
+    import roughgas  # noqa: F401  (float64, package context for the relative imports)
+
+    if path is None:
+        from roughgas import dsmc
+
+        return dsmc
+    spec = importlib.util.spec_from_file_location("roughgas._dsmc_other", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["roughgas._dsmc_other"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def measure(path, tag):
+    from roughgas.io import write_json_atomic
+    from roughgas.scenes import load_scene
+
+    dsmc = _engine(path)
+    rows = []
+    for N, B in CONFIGS:
+        scenes = [load_scene("paper-fig2-rtm0.4").replace(**{
+            "particles.N": N, "protocol.duration": 10.0, "protocol.equilibration_time": 0.0,
+            "protocol.seed": s}) for s in range(B)]
+        dsmc.run_batch(scenes)
+        best = None
+        for _ in range(REPEATS):
+            w0, c0 = time.perf_counter(), time.process_time()
+            res = dsmc.run_batch(scenes)
+            wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+            coll = sum(int(r.collisions[-1]) for r in res)
+            row = {"tag": tag, "N": N, "batch": B, "dt_factor": res[0].info["dt_factor"],
+                   "kick_sawtooth": res[0].info.get("kick_sawtooth"), "collisions": coll, "wall_s": wall,
+                   "cpu_s": cpu, "collisions_per_s": coll / wall, "collisions_per_cpu_s": coll / cpu,
+                   "loadavg": os.getloadavg()[0]}
+            if best is None or row["collisions_per_cpu_s"] > best["collisions_per_cpu_s"]:
+                best = row
+        rows.append(best)
+        print(best, flush=True)
+    write_json_atomic(HERE / "results" / f"throughput_{tag}.json", {"rows": rows})
+
+
+def table():
+    from roughgas.io import write_text_atomic
+
+    rows = []
+    for tag in ("before", "after", "before_1thread", "after_1thread"):
+        f = HERE / "results" / f"throughput_{tag}.json"
+        if f.is_file():
+            rows += json.loads(f.read_text())["rows"]
+    lines = ["| engine | N | batch | dt_factor | kick_sawtooth | collisions | wall s | collisions/s (wall) | "
+             "collisions per CPU s | load avg |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        ks = "every step" if r["kick_sawtooth"] is None else f"{r['kick_sawtooth']:g}"
+        lines.append(f"| {r['tag']} | {r['N']} | {r['batch']} | {r['dt_factor']:g} | {ks} | {r['collisions']:.3g} | "
+                     f"{r['wall_s']:.2f} | {r['collisions_per_s']:.3g} | {r['collisions_per_cpu_s']:.3g} | "
+                     f"{r['loadavg']:.1f} |")
+    write_text_atomic(HERE / "throughput_table.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 def main():
-    import roughgas  # noqa: F401
-    from roughgas import dsmc
-    from roughgas.io import write_json_atomic, write_text_atomic
-    from roughgas.scenes import load_scene
-
-    rows = []
-    for N, B, dtf, dtype in ((1000, 1, 0.5, "float64"), (11025, 1, 0.5, "float64"), (11025, 1, 1.0, "float64"),
-                             (11025, 1, 0.5, "float32"), (11025, 8, 0.5, "float64"), (1000, 32, 0.5, "float64")):
-        scenes = [load_scene("paper-fig2-rtm0.4").replace(**{
-            "particles.N": N, "protocol.duration": 10.0, "protocol.equilibration_time": 0.0,
-            "protocol.seed": s, "numerics.dtype": dtype}) for s in range(B)]
-        dsmc.run_batch(scenes, dt_factor=dtf)
-        w0, c0 = time.perf_counter(), time.process_time()
-        res = dsmc.run_batch(scenes, dt_factor=dtf)
-        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
-        coll = sum(int(r.collisions[-1]) for r in res)
-        rows.append({"N": N, "batch": B, "dt_factor": dtf, "dtype": dtype, "collisions": coll, "wall_s": wall, "cpu_s": cpu,
-                     "collisions_per_s": coll / wall, "collisions_per_cpu_s": coll / cpu,
-                     "loadavg": os.getloadavg()[0]})
-        print(rows[-1], flush=True)
-    write_json_atomic(HERE / "results" / "throughput.json", {"rows": rows})
-    lines = ["| N | batch | dt_factor | dtype | collisions | wall s | collisions/s (wall) | collisions per CPU s | load avg |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['N']} | {r['batch']} | {r['dt_factor']:g} | {r['dtype']} | {r['collisions']:.3g} | {r['wall_s']:.2f} | "
-                     f"{r['collisions_per_s']:.3g} | {r['collisions_per_cpu_s']:.3g} | {r['loadavg']:.1f} |")
-    write_text_atomic(HERE / "throughput.md", "\n".join(lines) + "\n")
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--engine-file", default=None)
+    ap.add_argument("--tag", default="after")
+    ap.add_argument("--table", action="store_true")
+    a = ap.parse_args()
+    if a.table:
+        table()
+    else:
+        measure(a.engine_file, a.tag)
 
 
 if __name__ == "__main__":
