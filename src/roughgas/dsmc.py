@@ -373,8 +373,11 @@ def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int):
         t_kick = jnp.where(running, jnp.where(k + 1 >= n_k, delta, (k + 1) * s_k), tau)
         t0 = tau
         s, vmax2, tau, t_kick, k, n = jax.lax.while_loop(inner_cond, inner_body, (s, vmax2, tau, t_kick, k, n))
-        kicked = kick(s, consts, tau - t0)
-        s = jax.tree_util.tree_map(lambda a, b: jnp.where(running.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), kicked, s)
+        # scenes already done get a zero-amplitude kick (v + 0 z = v exactly) and keep last_dt;
+        # selecting between whole kicked and unkicked states would cost O(N) copies
+        last_dt = s.last_dt
+        s = kick(s, consts, jnp.where(running, tau - t0, 0.0))
+        s = s._replace(last_dt=jnp.where(running, s.last_dt, last_dt))
         return s, jnp.where(running, bound(s.v), vmax2), tau, t_kick, k + running, n
 
     z = jnp.zeros_like(delta)
