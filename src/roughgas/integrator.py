@@ -123,6 +123,19 @@ class State(eqx.Module):
     rebuilds: jnp.ndarray
 
 
+def _compact_indices(mask, size: int):
+    """Ascending indices of the True entries of ``mask``, padded with len(mask) to ``size``.
+
+    Same result as ``jnp.nonzero(mask, size=size, fill_value=len(mask))``; a log-depth prefix sum
+    (``associative_scan``) and one scatter are ~2x faster than nonzero's cumsum on XLA CPU.
+    Entries beyond ``size`` are dropped (the caller flags the overflow).
+    """
+    n = mask.shape[0]
+    rank = jax.lax.associative_scan(jnp.add, mask.astype(jnp.int32)) - 1
+    target = jnp.where(mask, rank, size)
+    return jnp.full((size,), n, jnp.int32).at[target].set(jnp.arange(n, dtype=jnp.int32), mode="drop")
+
+
 def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
     """Forces at the current positions; s.velocity/s.spin are the half-step values.
 
@@ -145,7 +158,7 @@ def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
         d_all = nb.minimum_image(s.position[p.j] - s.position[p.i], cfg.box)
         touching = p.valid & (jnp.sum(d_all * d_all, axis=-1) < (2.0 * cfg.radius) ** 2)
         act = touching | (s.overlap > 0)
-        (idx,) = jnp.nonzero(act, size=cfg.active_capacity, fill_value=n_pairs)
+        idx = _compact_indices(act, cfg.active_capacity)
         overflow = overflow | (jnp.sum(act) > cfg.active_capacity)
         in_buf = idx < n_pairs
         pi, pj = p.i[idx], p.j[idx]  # clamped for padding entries (masked below); pi sorted
