@@ -95,6 +95,30 @@ def test_stopping_rule_and_reported_iterations(recoveries):
         assert math.isfinite(res.gradient_norm) and res.gradient_norm < 1e-3
 
 
+def test_rk4_model_matches_the_adaptive_meanfield_solver(recoveries):
+    # The fit integrates with fixed-step RK4 (cheap to compile); meanfield.solve (diffrax Tsit5,
+    # rtol 1e-8) is the independent reference. Agreement far below the 1% noise: 1e-5 in log T.
+    from roughgas.meanfield import solve
+
+    (rtm, mu), res = recoveries[0]
+    for (t, T_tr, T_rot), run in zip(res.curves(), res.problem.runs):
+        p = MeanFieldParams(run.params.normal_restitution, res.estimates["rtm"], res.estimates["mu"])
+        ref = solve(p, t - t[0], T_tr0=float(run.T_tr[0]), T_rot0=float(run.T_rot[0]), closure="paper")
+        np.testing.assert_allclose(np.log(T_tr), np.log(np.asarray(ref.T_tr)), atol=1e-5)
+        np.testing.assert_allclose(np.log(T_rot[1:]), np.log(np.asarray(ref.T_rot)[1:]), atol=1e-5)
+    assert res.integration_error < 1e-4  # the step-doubling estimate agrees in order of magnitude
+
+
+def test_coulomb_closure_identifies_rtm_and_mu_from_one_run():
+    # The coulomb closure's rates depend on r_t^m and mu separately (sticking probability and
+    # sticking coupling), so one run identifies both, unlike the paper closure.
+    run = F.synthetic_run(MeanFieldParams(0.95, 0.4, 0.3), TS, sigma=SIGMA, seed=3, closure="coulomb")
+    res = F.fit(run, "rtm,mu", "coulomb", start=START)
+    assert res.identifiability["identifiable"], res.identifiability["summary"]
+    for name, truth in (("rtm", 0.4), ("mu", 0.3)):
+        assert abs(res.estimates[name] - truth) < 2 * res.standard_errors[name], (res.estimates, res.standard_errors)
+
+
 def test_estimated_log_errors_match_the_noise():
     rng = np.random.default_rng(7)
     t = np.linspace(0.0, 40.0, 801)
