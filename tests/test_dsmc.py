@@ -263,3 +263,27 @@ def test_cli_engine_table_points_here():
     from roughgas.cli.simulate import engine_run
 
     assert engine_run("dsmc") is dsmc.run
+
+
+@pytest.mark.physics
+def test_kick_sawtooth_does_not_shift_the_steady_state():
+    # Kicks every span s inject the same power as continuous driving; the steady state may only
+    # move at O(h^2) in the saw-tooth height h (cooling ~ T^{3/2} is smooth): at h = 0.2 (one
+    # kick per sample interval here, 13% high) and h = 0.01 the steady T_tr and R must agree
+    # within 4 combined standard errors of the seed means plus 0.2% (h^2/48 ~ 1e-3 at most).
+    # fig3-rn0.5 is the most dissipative set (largest kick per collision). Resolution at CI size:
+    # ~0.8% in T_tr (a first version with unequal kick spans was 1.3-1.6% off); the benchmark
+    # (benchmarks/engines/throughput.md) resolves 0.05%.
+    N, seeds = (11025, 4) if FULL else (N_SMALL, 8)
+    scenes = [load_scene("paper-fig3-rn0.5").replace(**{"particles.N": N, "protocol.duration": 60.0,
+                                                        "protocol.equilibration_time": 2.0, "protocol.seed": 40 + i})
+              for i in range(seeds)]
+    stats = {}
+    for h in (0.2, 0.01):
+        res = dsmc.run_batch(scenes, kick_sawtooth=h)
+        T = np.array([r.T_tr[r.t >= 8.0].mean() for r in res])
+        R = np.array([(r.T_rot / r.T_tr)[r.t >= 8.0].mean() for r in res])
+        stats[h] = (T.mean(), T.std(ddof=1) / math.sqrt(seeds), R.mean(), R.std(ddof=1) / math.sqrt(seeds))
+    (T1, eT1, R1, eR1), (T2, eT2, R2, eR2) = stats[0.2], stats[0.01]
+    assert abs(T1 - T2) < 4 * math.hypot(eT1, eT2) + 0.002 * T2, stats
+    assert abs(R1 - R2) < 4 * math.hypot(eR1, eR2) + 0.002 * R2, stats
