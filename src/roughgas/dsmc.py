@@ -3,8 +3,8 @@ r"""Direct simulation Monte Carlo (DSMC) of the homogeneous, driven Enskog-Boltz
 The engine keeps only the N velocities v_i (2D) and spins w_i; there are no positions. It
 simulates the Markov process whose mean-field limit is the homogeneous Enskog-Boltzmann
 equation with the three-parameter collision rule (``roughgas.collision.collide``) and the
-momentum-conserving Gaussian driving, so it is exact (up to O(dt) splitting, O(1/N) and
-statistical errors) for the homogeneous, molecularly chaotic state the MF theory assumes.
+momentum-conserving Gaussian driving, so it is exact (up to the O(dt) time-step error, the
+O(h^2) saw-tooth error, O(1/N) and statistical errors) for the homogeneous, molecularly chaotic state the MF theory assumes.
 
 Collision rate. A pair (i, j) with relative velocity g collides with normal n at the rate
 
@@ -35,18 +35,23 @@ Step (Bird's no-time-counter scheme with an exact, tracked majorant):
      the sample time (P scaled by the same factor). A particle collides with probability
      ~ dt_factor <|g|> / G ~ 0.2 dt_factor per step (at most once); default dt_factor
      ``DEFAULT_DT_FACTOR``.
-  4. Driving: after the collision steps covering a span s (m xi0^2 s = ``kick_sawtooth`` x
-     T_tr, default ``KICK_SAWTOOTH``, and the interval always ends with one),
+  4. Driving: each sample interval delta is tiled by n_k = ceil(delta / s_max) equal spans
+     s = delta / n_k, m xi0^2 s_max = ``kick_sawtooth`` x T_tr (T_tr at the interval's start;
+     default ``KICK_SAWTOOTH``); collision steps are shortened to land on each k s, and then
      v_i += xi0 sqrt(s) (z_i - mean z), z_i ~ N(0, 1) per component (Box-Muller). This injects
      exactly the power of kicks every step, m xi0^2 (1 - 1/N) per particle, with momentum
-     conserved; T_tr becomes a saw-tooth of relative height kick_sawtooth. Since the cooling
-     rate ~ T_tr^{3/2} is smooth, a saw-tooth of relative height h shifts the mean T_tr by
-     O(h^2) (~ h^2 / 48 ~ 5e-5 at h = 0.05, far below the statistical errors; measured in
-     benchmarks/engines/throughput.md).
+     conserved; T_tr becomes a saw-tooth of relative height h <= kick_sawtooth. Since the
+     cooling rate ~ T_tr^{3/2} is smooth, the steady state moves only at O(h^2) (~ h^2 / 48);
+     measured: kick_sawtooth 0.01, 0.1 and 0.2 agree within 0.05% in T_tr and 0.25% in R
+     (benchmarks/engines/throughput.md, tests/test_dsmc.py).
 
-Sampling. Each sample interval ends with a kick; samples report the saw-tooth's mid-point,
-T_tr(after the last kick) - m xi0^2 (1 - 1/N) s_last / 2 (s_last: the span the last kick
-covered; the expected value of T_tr half-way through it).
+Sampling. Each sample interval ends with a kick; samples report the saw-tooth's mean,
+T_tr(after the last kick) - m xi0^2 (1 - 1/N) s / 2 (the expected value of T_tr half-way
+through the last span; the spans being equal, this is the mean over the teeth). In a
+transient the samples thus lag by s / 2 (s <= sample_interval); T_rot is sampled as is.
+The time-step error (per-step collision probability ~ 0.2 dt_factor) dominates: at the old
+default (probability ~ 0.1) steady T_tr was 0.3-0.9% low; at dt_factor 0.05 it is below the
+0.05-0.1% statistical errors of the benchmark.
 
 Protocol (the paper's, as in ``roughgas.simulate``): velocities Gaussian at the scene's
 initial_temperature (mean removed, rescaled to it exactly), spins Gaussian at
