@@ -496,7 +496,6 @@ class Problem:
     closure: object
     u0: np.ndarray
     sigmas: list  # per run: (sigma_tr, g_tr, sigma_rot, g_rot)
-    scales: np.ndarray  # per coordinate, for the identifiability analysis
 
     def theta_of_u(self, u):
         return np.asarray(_theta_of_u(jnp.asarray(u, dtype=float), self.layout))
@@ -635,7 +634,7 @@ def make_problem(runs, free=SHARED_BY_DEFAULT, closure="paper", shared=None, ste
                  jnp.asarray(rest))
 
     start = dict(start or {})
-    u0, scales = [], []
+    u0 = []
     for name, r in entries:
         rr = 0 if r < 0 else r
         if name in start:
@@ -659,8 +658,7 @@ def make_problem(runs, free=SHARED_BY_DEFAULT, closure="paper", shared=None, ste
         else:
             x = max(v, 0.05 * T0[rr]) / T0[rr]
         u0.append(_from_natural(name, x))
-        scales.append(1.0)
-    return Problem(runs, data, layout, closure, np.array(u0), sigmas, np.array(scales))
+    return Problem(runs, data, layout, closure, np.array(u0), sigmas)
 
 
 # ---------------------------------------------------------------------------------------------
