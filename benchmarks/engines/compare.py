@@ -173,7 +173,7 @@ def stage_speed() -> dict:
         cost = (time.perf_counter() - t0) / 20
         rows.append({"engine": f"MF {c}", "config": "closed-form steady state", "wall_s": cost,
                      "T_tr": float(ss.T_tr_eq), "R": float(ss.R)})
-    for N, duration, dtf in ((500, 20.0, 0.5), (2000, 20.0, 0.5), (2000, 60.0, 0.5), (11025, 20.0, 0.5), (2000, 60.0, 1.0)):
+    for N, duration, dtf in ((500, 20.0, 0.05), (2000, 20.0, 0.05), (2000, 60.0, 0.05), (11025, 20.0, 0.05), (2000, 60.0, 0.25)):
         scenes = [_scene(name, N, duration, 500 + s) for s in range(4)]
         dsmc.run_batch(scenes, dt_factor=dtf)  # compile
         t0 = time.perf_counter()
