@@ -46,6 +46,17 @@ def main(argv=None) -> int:
     except (ParameterError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as exc:
         print(f"roughgas {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"roughgas {args.command}: interrupted (a run with --out keeps its last checkpoint: "
+              "repeat the command with --resume)", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        # Out of memory is a sizing problem of the user's scene, not a bug: say so in one line.
+        if "RESOURCE_EXHAUSTED" in str(exc) or isinstance(exc, MemoryError):
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            print(f"roughgas {args.command}: error: out of memory ({first}); reduce N or the batch", file=sys.stderr)
+            return 1
+        raise
 
 
 def float_or_inf(text: str) -> float:
