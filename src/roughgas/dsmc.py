@@ -397,7 +397,10 @@ def _remix(state: DSMCState, consts: _Consts):
     u = _uniforms(consts.base ^ np.uint64(0xA5A5A5A5A5A5A5A5), state.step, 1)
     r = jnp.minimum((u[0] * M).astype(jnp.int32), M - 1)
     ghost = None if state.ghost is None else (state.ghost + r) % M
-    return state._replace(v=jnp.roll(state.v, r, axis=0), w=jnp.roll(state.w, r), ghost=ghost)
+    # the rotation as one gather (new[i] = old[(i - r) mod M]): no doubled copies of v and w
+    src = jnp.arange(M, dtype=jnp.int32) - r
+    src = jnp.where(src < 0, src + M, src)
+    return state._replace(v=state.v[src], w=state.w[src], ghost=ghost)
 
 
 def _advance(state: DSMCState, consts: _Consts, deltas, n_cand: int):
@@ -425,8 +428,28 @@ def _advance_single(state: DSMCState, consts: _Consts, deltas, n_cand: int):
     return jax.tree_util.tree_map(lambda a: a[0], state), {k: x[0] for k, x in out.items()}
 
 
-_advance_jit = jax.jit(_advance_single, static_argnums=3)
-_advance_batch_jit = jax.jit(_advance, static_argnums=3)
+def _compiler_options() -> dict:
+    """XLA options for the chunk functions: no YNNPACK fusions on the CPU backend.
+
+    The engine's per-interval O(N) reductions (max |v|^2 for the majorant, the sums in the
+    kick's mean, the kick span and the temperatures) are lowered to YNNPACK fusions by default,
+    which cost ~40-85 us each at N = 11025 in float64 against ~10-30 us for XLA's own loops:
+    ~100-130 us of the ~390 us fixed cost per sample interval (benchmarks/engines/throughput.md).
+    Scoped to these two jits (not a process-wide flag); the option is dropped if this jaxlib does
+    not know it. It changes the summation order, hence the trajectory's last bits, not its law.
+    """
+    opts = {"xla_cpu_experimental_ynn_fusion_type": ""}
+    try:
+        jax.jit(lambda x: x + 1.0, compiler_options=opts).lower(1.0).compile()
+    except Exception:  # a jax / XLA without the option (or jit's compiler_options): default lowering
+        return {}
+    return opts
+
+
+_COMPILER_OPTIONS = _compiler_options()
+_JIT_OPTIONS = {"compiler_options": _COMPILER_OPTIONS} if _COMPILER_OPTIONS else {}
+_advance_jit = jax.jit(_advance_single, static_argnums=3, **_JIT_OPTIONS)
+_advance_batch_jit = jax.jit(_advance, static_argnums=3, **_JIT_OPTIONS)
 
 
 # ----------------------------------------------------------------------------------------------
