@@ -980,12 +980,7 @@ def steady_states(result: FitResult):
 
 def save_fit_plot(result: FitResult, path, *, title=None):
     """PNG of data (dots) against the fitted theory (lines), T_tr and T_rot against t, log scale."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .io import save_figure_atomic
+    from .plotting import plt, save_and_close
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -1008,11 +1003,7 @@ def save_fit_plot(result: FitResult, path, *, title=None):
         f"{k} = {_fmt(v)} +- {_fmt(result.standard_errors[k])}" for k, v in result.estimates.items() if not isinstance(v, list)
     )
     fig.suptitle(title or f"MF fit ({result.closure} closure): {est}; dots: data, lines: theory", fontsize=9)
-    try:
-        save_figure_atomic(fig, path, dpi=110)
-    finally:
-        plt.close(fig)
-    return path
+    return save_and_close(fig, path)
 
 
 def _fmt(x):

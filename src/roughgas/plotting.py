@@ -43,11 +43,15 @@ def rescaled_temperature_figure(series, *, title=None):
     return fig
 
 
-def save_rescaled_temperatures(path, series, *, title=None):
-    """Write the figure of ``rescaled_temperature_figure`` to ``path`` atomically."""
-    fig = rescaled_temperature_figure(series, title=title)
+def save_and_close(fig, path, *, dpi=110):
+    """Write ``fig`` to ``path`` atomically and close it (also when writing fails)."""
     try:
-        save_figure_atomic(fig, path, dpi=120)
+        save_figure_atomic(fig, path, dpi=dpi)
     finally:
         plt.close(fig)
     return path
+
+
+def save_rescaled_temperatures(path, series, *, title=None):
+    """Write the figure of ``rescaled_temperature_figure`` to ``path`` atomically."""
+    return save_and_close(rescaled_temperature_figure(series, title=title), path, dpi=120)

@@ -185,12 +185,7 @@ __all__.append("tidy")
 def save_heatmap(result: dict, path, *, quantities=("R", "T_tr_eq"), title=None):
     """Heat maps of ``quantities`` over r_t^m (x) and mu (y, by index; inf shown as 'inf'), one
     row per r_n value (at most 4, evenly chosen). Written atomically (PNG)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .io import save_figure_atomic
+    from .plotting import plt, save_and_close
 
     rn = result["rn"][:, 0, 0]
     rows = np.unique(np.linspace(0, rn.size - 1, min(rn.size, 4)).round().astype(int))
@@ -221,11 +216,7 @@ def save_heatmap(result: dict, path, *, quantities=("R", "T_tr_eq"), title=None)
             ax.set_title(f"{labels.get(q, q)} at $r_n$ = {rn[r]:g}", fontsize=9)
     if title:
         fig.suptitle(title)
-    try:
-        save_figure_atomic(fig, path, dpi=110)
-    finally:
-        plt.close(fig)
-    return path
+    return save_and_close(fig, path)
 
 
 def _edges(x):
