@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from roughgas.integrator import _compact_indices
+from roughgas.neighbors import compact_indices as _compact_indices
 
 
 @pytest.mark.parametrize("n, size, p", [(1000, 50, 0.01), (1000, 50, 0.2), (17, 5, 0.5), (19339, 505, 0.005), (8, 8, 0.0)])

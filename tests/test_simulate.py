@@ -41,7 +41,7 @@ def scene(**over):
 def elastic(rtm, **over):
     return scene(**{
         "collision.normal_restitution": 1.0, "collision.max_tangential_restitution": rtm,
-        "collision.friction": "inf", "driving.xi0": 0.0, "protocol.duration": 17.0, **over,
+        "collision.friction": "inf", "driving.xi0": 0.0, "protocol.duration": 18.0, **over,
     })
 
 
@@ -61,7 +61,7 @@ def rough():
 
 
 def test_elastic_smooth_gas_conserves_energy_and_momentum(smooth):
-    """r_n = 1, r_t^m = -1, 17 time units (>= 50 collisions per particle).
+    """r_n = 1, r_t^m = -1, 18 time units (>= 50 collisions per particle; ~53 expected).
 
     Velocity Verlet is symplectic: the energy error is bounded, O((w0 dt)^2) inside contacts
     (~1% of particles), without drift. Measured: drift 1e-6, max deviation 2e-4 relative;

@@ -53,6 +53,8 @@ class Config:
         local_cells: cells per side for the local temperature (coarse-graining grid).
         active_capacity: size of the buffer of active (touching) pairs that get the full
             contact law each step; 0 evaluates every candidate pair.
+        window_particles, window_pairs: capacities of the subsystem that takes fine steps
+            in a ``roughgas.multistep`` window (0: uniform stepping only).
     """
 
     spec: nb.NeighborSpec
@@ -62,6 +64,8 @@ class Config:
     skin: float
     local_cells: int = 1
     active_capacity: int = 0
+    window_particles: int = 0
+    window_pairs: int = 0
 
     @property
     def n(self) -> int:
@@ -105,6 +109,8 @@ class State(eqx.Module):
         max_overlap: largest overlap / diameter since the last ``clear_flags``.
         overflow: some rebuild overflowed since the last ``clear_flags``.
         rebuilds: neighbour-list rebuilds since the start.
+        fallbacks: ``roughgas.multistep`` windows redone with uniform steps.
+        active_peak: (2,) most discs and pairs a window put into its fine-step subsystem.
     """
 
     position: jnp.ndarray
@@ -121,19 +127,38 @@ class State(eqx.Module):
     max_overlap: jnp.ndarray
     overflow: jnp.ndarray
     rebuilds: jnp.ndarray
+    fallbacks: jnp.ndarray
+    active_peak: jnp.ndarray
 
 
-def _compact_indices(mask, size: int):
-    """Ascending indices of the True entries of ``mask``, padded with len(mask) to ``size``.
+def pair_sum(cfg: Config, law: ContactLaw, packed, pi, pj, valid, xi_prev, ov_prev, tr_prev, dt, n_rows: int):
+    """Contact law on the pairs (pi, pj) of ``packed`` and the per-particle sums.
 
-    Same result as ``jnp.nonzero(mask, size=size, fill_value=len(mask))``; a log-depth prefix sum
-    (``associative_scan``) and one scatter are ~2x faster than nonzero's cumsum on XLA CPU.
-    Entries beyond ``size`` are dropped (the caller flags the overflow).
+    ``packed`` rows are [x, y, v_pred x, v_pred y, w_pred, v_half x, v_half y, w_half] (one
+    gather per pair end). ``pi`` must be sorted (XLA's sorted scatter is ~2.5x faster on CPU);
+    padding pairs (``valid`` False) add exact zeros. Returns ``(acc, out)``: acc (n_rows, 3)
+    = [F_x, F_y, torque] per particle, out the ``PairForces`` of the pairs.
     """
-    n = mask.shape[0]
-    rank = jax.lax.associative_scan(jnp.add, mask.astype(jnp.int32)) - 1
-    target = jnp.where(mask, rank, size)
-    return jnp.full((size,), n, jnp.int32).at[target].set(jnp.arange(n, dtype=jnp.int32), mode="drop")
+    a = packed[pi]
+    b = packed[pj]
+    r_ij = nb.minimum_image(b[:, 0:2] - a[:, 0:2], cfg.box)
+    out = pair_forces(law, r_ij, a[:, 2:4] - b[:, 2:4], a[:, 5:7] - b[:, 5:7], a[:, 7] + b[:, 7],
+                      xi_prev, ov_prev, tr_prev, cfg.radius, dt, valid)
+    contrib = jnp.concatenate([out.force, out.torque[:, None]], axis=1)
+    other = jnp.concatenate([-out.force, out.torque[:, None]], axis=1)
+    acc = jnp.zeros((n_rows, 3), packed.dtype).at[pi].add(contrib, indices_are_sorted=True).at[pj].add(other)
+    return acc, out
+
+
+def pack(position, velocity, spin, force, torque, dt, mass, inertia):
+    """Rows [x, y, v_pred, w_pred, v_half, w_half] for ``pair_sum``.
+
+    ``velocity``/``spin`` are the half-step values; the dashpot uses the prediction
+    v(t + dt) ~ v(t + dt/2) + F(t) dt / (2m).
+    """
+    v_pred = velocity + force * (0.5 * dt / mass)
+    w_pred = spin + torque * (0.5 * dt / inertia)
+    return jnp.concatenate([position, v_pred, w_pred[:, None], velocity, spin[:, None]], axis=1)
 
 
 def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
@@ -148,17 +173,14 @@ def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
     """
     p = s.pairs
     dt = params.dt
-    v_pred = s.velocity + s.force * (0.5 * dt / cfg.mass)
-    w_pred = s.spin + s.torque * (0.5 * dt / cfg.inertia)
-    # one gather per pair end: [x, y, vpx, vpy, wp, vhx, vhy, wh]
-    packed = jnp.concatenate([s.position, v_pred, w_pred[:, None], s.velocity, s.spin[:, None]], axis=1)
+    packed = pack(s.position, s.velocity, s.spin, s.force, s.torque, dt, cfg.mass, cfg.inertia)
     n_pairs = p.key.shape[0]
     overflow = s.overflow
     if cfg.active_capacity > 0:
         d_all = nb.minimum_image(s.position[p.j] - s.position[p.i], cfg.box)
         touching = p.valid & (jnp.sum(d_all * d_all, axis=-1) < (2.0 * cfg.radius) ** 2)
         act = touching | (s.overlap > 0)
-        idx = _compact_indices(act, cfg.active_capacity)
+        idx = nb.compact_indices(act, cfg.active_capacity)
         overflow = overflow | (jnp.sum(act) > cfg.active_capacity)
         in_buf = idx < n_pairs
         pi, pj = p.i[idx], p.j[idx]  # clamped for padding entries (masked below); pi sorted
@@ -169,27 +191,7 @@ def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
     else:
         pi, pj, valid = p.i, p.j, p.valid
         xi_prev, ov_prev, tr_prev = s.xi, s.overlap, s.trial
-    a = packed[pi]
-    b = packed[pj]
-    r_ij = nb.minimum_image(b[:, 0:2] - a[:, 0:2], cfg.box)
-    out = pair_forces(
-        params.law,
-        r_ij,
-        a[:, 2:4] - b[:, 2:4],
-        a[:, 5:7] - b[:, 5:7],
-        a[:, 7] + b[:, 7],
-        xi_prev,
-        ov_prev,
-        tr_prev,
-        cfg.radius,
-        dt,
-        valid,
-    )
-    contrib = jnp.concatenate([out.force, out.torque[:, None]], axis=1)
-    other = jnp.concatenate([-out.force, out.torque[:, None]], axis=1)
-    # keys are sorted, so i is sorted (padding i = N - 1); XLA's sorted scatter is ~2.5x
-    # faster on CPU. Padding rows add exact zeros.
-    acc = jnp.zeros((cfg.n, 3), s.position.dtype).at[pi].add(contrib, indices_are_sorted=True).at[pj].add(other)
+    acc, out = pair_sum(cfg, params.law, packed, pi, pj, valid, xi_prev, ov_prev, tr_prev, dt, cfg.n)
     new = jnp.sum(out.new_contact, dtype=s.collisions.dtype) if count else jnp.zeros((), s.collisions.dtype)
     if cfg.active_capacity > 0:
         # padding entries carry index n_pairs: out of bounds, dropped by the scatter
@@ -273,6 +275,8 @@ def make_stepper(cfg: Config):
             max_overlap=jnp.zeros((), dtype),
             overflow=pairs.overflow,
             rebuilds=jnp.zeros((), jnp.int64),
+            fallbacks=jnp.zeros((), jnp.int64),
+            active_peak=jnp.zeros((2,), jnp.int32),
         )
         return _forces(cfg, params, s, count=False)
 

@@ -56,6 +56,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import integrator as ig
+from . import multistep as ms
 from . import neighbors as nb
 from ._validate import ParameterError
 from .contact import ContactLaw, contact_duration_factor, damping_ratio_from_restitution
@@ -77,6 +78,8 @@ DEFAULT_KICK_FRACTION = 0.02  # kick interval in mean free times
 DEFAULT_SKIN = 0.3  # diameters
 DEFAULT_CHUNKS = 20
 DEFAULT_ACTIVE_FRACTION = 0.04  # active-pair buffer per particle
+DEFAULT_WINDOW_FRACTION = 0.06  # fine-step subsystem of a window, discs (and pairs) per particle
+MAX_WINDOW_FRACTION = 0.5  # beyond this share of discs in fine steps a run steps uniformly
 
 #: Incremented each time a chunk function is traced (tests check that runs do not recompile).
 TRACE_COUNT = {"advance": 0, "equilibrate": 0}
@@ -130,6 +133,7 @@ class Plan:
     neighbor_capacity: float | None
     local_cells: int
     mean_free_time: float
+    stepping: str = "windowed"
 
 
 def prepare(scenes) -> Plan:
@@ -204,6 +208,7 @@ def prepare(scenes) -> Plan:
         neighbor_capacity=num.neighbor_capacity,
         local_cells=local,
         mean_free_time=t_mf,
+        stepping=num.stepping,
     )
 
 
@@ -256,10 +261,23 @@ def _stack(trees):
     return jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *trees)
 
 
+def _steps(cfg: ig.Config, s, params, n_steps):
+    """n_steps uniform steps of a batch."""
+    return jax.lax.fori_loop(0, n_steps, lambda _, z: ig.batched_step(cfg, z, params), s)
+
+
+def _window(cfg: ig.Config, s, params, n_steps):
+    """n_steps of a batch: one multistep window, or uniform steps (window capacity 0)."""
+    if cfg.window_particles > 0:
+        return ms.batched_window(cfg, s, params, n_steps)
+    return _steps(cfg, s, params, n_steps)
+
+
 def _equilibrate_fn(cfg: ig.Config):
-    def f(state, params, n_steps):
+    def f(state, params, n_steps, window_steps):
         TRACE_COUNT["equilibrate"] += 1
-        return jax.lax.fori_loop(0, n_steps, lambda _, s: ig.batched_step(cfg, s, params), state)
+        state = jax.lax.fori_loop(0, n_steps // window_steps, lambda _, s: _window(cfg, s, params, window_steps), state)
+        return _steps(cfg, state, params, n_steps % window_steps)
 
     return f
 
@@ -270,7 +288,7 @@ def _advance_fn(cfg: ig.Config, max_samples: int):
         b = state.step.shape[0]
 
         def cycle(_, s):
-            s = jax.lax.fori_loop(0, kick_interval, lambda _, z: ig.batched_step(cfg, z, params), s)
+            s = _window(cfg, s, params, kick_interval)
             kick_keys = jax.vmap(jax.random.fold_in)(keys, (s.step // kick_interval).astype(jnp.uint32))
             return jax.vmap(lambda z, q, k: ig.kick(cfg, z, q, k))(s, params, kick_keys)
 
@@ -347,6 +365,13 @@ class _Engine:
         self.t_n = plan.contact_time
         # active (touching) pairs: ~nu t_n / 2 = 1% of N at the default t_n; 4% + 64 leaves room
         self.active_capacity = int(math.ceil(DEFAULT_ACTIVE_FRACTION * self.n)) + 64
+        # a window's fine-step subsystem: ~4% of the discs and ~3% pairs per disc at the default
+        # numerics (phi = 0.34); grown when a window overflows (it is then redone uniformly)
+        windowed = plan.stepping == "windowed"
+        self.window_particles = int(math.ceil(DEFAULT_WINDOW_FRACTION * self.n)) + 64 if windowed else 0
+        self.window_pairs = self.window_particles
+        self.window_reallocations = 0
+        self.stepping = plan.stepping
         self.laws = [
             ContactLaw.from_restitution(
                 s.collision.normal_restitution, s.collision.max_tangential_restitution, s.collision.friction,
@@ -363,6 +388,7 @@ class _Engine:
 
     def config(self, spec: nb.NeighborSpec) -> ig.Config:
         return ig.Config(spec=spec, local_cells=self.plan.local_cells, active_capacity=self.active_capacity,
+                         window_particles=self.window_particles, window_pairs=self.window_pairs,
                          **self.plan.cfg_partial)
 
     def min_pairs(self) -> float:
@@ -430,7 +456,8 @@ class _Engine:
             clean = eqx.tree_at(lambda z: (z.overflow, z.max_overlap), state,
                                 (jnp.zeros_like(state.overflow), jnp.zeros_like(state.max_overlap)))
             if kind == "equilibrate":
-                out, wall = self._call(kind, clean, (self.params_eq, jnp.asarray(n, jnp.int32)))
+                args = (self.params_eq, jnp.asarray(n, jnp.int32), jnp.asarray(self.plan.kick_interval, jnp.int32))
+                out, wall = self._call(kind, clean, args)
                 new, obs = out, None
                 steps = n
             else:
@@ -446,8 +473,29 @@ class _Engine:
             self.run_s += wall
             self.particle_steps += steps * self.n * len(self.scenes)
             self.check(new, t_now + steps * self.plan.dt)
+            self.resize_windows(new)
             return new, obs
         raise SimulationError("neighbour list kept overflowing after 20 re-allocations")
+
+    def resize_windows(self, state: ig.State):
+        """Grow the window capacities after a chunk in which a window overflowed (it was redone
+        with uniform steps, so the chunk is exact; growing only restores the speed).
+
+        When more than ``MAX_WINDOW_FRACTION`` of the discs need fine steps (dense or hot
+        scenes), windows cannot pay for their O(N) bookkeeping: the run continues uniformly.
+        """
+        if self.window_particles == 0:
+            return
+        peak = np.asarray(state.active_peak).reshape(-1, 2).max(axis=0)
+        if peak[0] > self.window_particles or peak[1] > self.window_pairs:
+            self.window_reallocations += 1
+            if peak[0] > MAX_WINDOW_FRACTION * self.n:
+                self.window_particles = self.window_pairs = 0
+                self.stepping = f"uniform (windows stopped: {peak[0] / self.n:.0%} of the discs needed fine steps)"
+            else:
+                self.window_particles = max(self.window_particles, int(1.25 * peak[0]) + 16)
+                self.window_pairs = max(self.window_pairs, int(1.25 * peak[1]) + 16)
+            self.cfg = self.config(self.cfg.spec)
 
     def check(self, state: ig.State, t: float):
         finite = all(bool(jnp.all(jnp.isfinite(x))) for x in (state.position, state.velocity, state.spin))
@@ -527,6 +575,9 @@ def _save_checkpoint(directory, eng: _Engine, state, samples, done: int):
         "pair_capacity": eng.cfg.spec.pair_capacity,
         "cell_capacity": eng.cfg.spec.cell_capacity,
         "active_capacity": eng.active_capacity,
+        "window_capacity": [eng.window_particles, eng.window_pairs],
+        "window_reallocations": eng.window_reallocations,
+        "stepping": eng.stepping,
         "reallocations": eng.reallocations,
         "max_overlap": eng.max_overlap,
     }
@@ -550,6 +601,9 @@ def _load_checkpoint(directory, eng: _Engine):
     old = eng.cfg.spec
     spec = nb.NeighborSpec(old.n_particles, old.box, old.cutoff, old.n_cells, meta["cell_capacity"], meta["pair_capacity"])
     eng.active_capacity = meta["active_capacity"]
+    eng.window_particles, eng.window_pairs = meta["window_capacity"]
+    eng.window_reallocations = meta["window_reallocations"]
+    eng.stepping = meta["stepping"]
     eng.cfg = eng.config(spec)
     eng.reallocations = meta["reallocations"]
     eng.max_overlap = meta["max_overlap"]
@@ -626,6 +680,10 @@ def _run_scenes(scenes, progress=False, checkpoint_dir=None, resume=False) -> li
             "pair_capacity": eng.cfg.spec.pair_capacity,
             "cell_capacity": eng.cfg.spec.cell_capacity,
             "active_capacity": eng.active_capacity,
+            "stepping": eng.stepping,
+            "window_capacity": [eng.window_particles, eng.window_pairs],
+            "window_reallocations": eng.window_reallocations,
+            "window_fallbacks": int(np.asarray(state.fallbacks)[k]),
             "neighbor_reallocations": eng.reallocations,
             "neighbor_rebuilds": int(rebuilds[k]),
             "max_overlap": eng.max_overlap,

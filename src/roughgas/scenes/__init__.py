@@ -105,6 +105,7 @@ class Numerics:
     dtype: str = "float64"
     chunk_time: float | None = None
     checkpoint_interval: float | None = None
+    stepping: str = "windowed"
 
     _checks = {
         "contact_time": _num(0.0, math.inf, lo_open=True, hi_open=True, optional=True, doc="normal contact duration t_n"),
@@ -114,7 +115,7 @@ class Numerics:
         "chunk_time": _num(0.0, math.inf, lo_open=True, hi_open=True, optional=True),
         "checkpoint_interval": _num(0.0, math.inf, lo_open=True, hi_open=True, optional=True),
     }
-    _choices = {"dtype": ("float64", "float32")}
+    _choices = {"dtype": ("float64", "float32"), "stepping": ("windowed", "uniform")}
 
 
 SECTIONS = {"particles": Particles, "collision": Collision, "driving": Driving, "protocol": Protocol, "numerics": Numerics}
