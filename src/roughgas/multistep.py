@@ -188,17 +188,18 @@ def window_try(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int):
     return new_state, ok
 
 
-def _uniform(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int, batched: bool):
+def _uniform(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int, peak, batched: bool):
+    """The redo: n_steps uniform steps from the window's start, keeping its subsystem peak."""
     step = (lambda z: ig.batched_step(cfg, z, params)) if batched else (lambda z: ig.make_stepper(cfg)[1](z, params))
     s = jax.lax.fori_loop(0, n_steps, lambda _, z: step(z), s)
-    return eqx.tree_at(lambda z: z.fallbacks, s, s.fallbacks + 1)
+    return eqx.tree_at(lambda z: (z.fallbacks, z.active_peak), s, (s.fallbacks + 1, peak))
 
 
 def window(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int) -> ig.State:
     """n_steps for one system: a window when its bounds hold, else n_steps uniform steps."""
     s = jax.lax.cond(needs_window_rebuild(cfg, s, params, n_steps), lambda z: ig._rebuild(cfg, z), lambda z: z, s)
     new, ok = window_try(cfg, s, params, n_steps)
-    return jax.lax.cond(ok, lambda: new, lambda: _uniform(cfg, s, params, n_steps, batched=False))
+    return jax.lax.cond(ok, lambda: new, lambda: _uniform(cfg, s, params, n_steps, new.active_peak, batched=False))
 
 
 def batched_window(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int) -> ig.State:
@@ -210,4 +211,4 @@ def batched_window(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int)
     need = jnp.any(jax.vmap(lambda z, q: needs_window_rebuild(cfg, z, q, n_steps))(s, params))
     s = jax.lax.cond(need, jax.vmap(lambda z: ig._rebuild(cfg, z)), lambda z: z, s)
     new, ok = jax.vmap(lambda z, q: window_try(cfg, z, q, n_steps))(s, params)
-    return jax.lax.cond(jnp.all(ok), lambda: new, lambda: _uniform(cfg, s, params, n_steps, batched=True))
+    return jax.lax.cond(jnp.all(ok), lambda: new, lambda: _uniform(cfg, s, params, n_steps, new.active_peak, batched=True))
