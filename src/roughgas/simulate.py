@@ -56,6 +56,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import integrator as ig
+from ._config import JIT_OPTIONS
 from . import multistep as ms
 from . import neighbors as nb
 from ._validate import ParameterError
@@ -338,7 +339,7 @@ def _compiled(kind: str, cfg: ig.Config, example_args, *extra):
         return _COMPILED[key], 0.0
     t0 = time.perf_counter()
     fn = _equilibrate_fn(cfg) if kind == "equilibrate" else _advance_fn(cfg, *extra)
-    compiled = jax.jit(fn).lower(*example_args).compile()
+    compiled = jax.jit(fn, **JIT_OPTIONS).lower(*example_args).compile()
     _COMPILED[key] = compiled
     return compiled, time.perf_counter() - t0
 
