@@ -121,10 +121,13 @@ def test_momentum_conserved_by_collisions_and_driving():
     state = dsmc._initial_state(sc)
     consts = dsmc._consts(sc, equilibrate=False)
     n_cand = dsmc._n_candidates(state.v.shape[0], 0.5)
+    one = lambda t: jax.tree_util.tree_map(lambda a: a[None], t)  # noqa: E731  (the step takes a batch)
+    first = lambda t: jax.tree_util.tree_map(lambda a: a[0], t)  # noqa: E731
 
     def steps_then_kick(i, c):
         s, vmax2 = c
-        s, vmax2, _ = dsmc._collide_step(s, consts, vmax2, 1e9, n_cand)
+        s, vmax2, _ = dsmc._collide_step(one(s), one(consts), vmax2[None], jnp.full(1, 1e9), n_cand)
+        s, vmax2 = first(s), vmax2[0]
         # the tracked majorant stays a bound on every speed (exact NTC acceptance)
         vmax2 = jnp.where(dsmc._speed2_bound(s.v) <= vmax2, vmax2, jnp.nan)
         s = jax.lax.cond(i % 5 == 4, lambda s: dsmc._kick(s, consts, 0.01), lambda s: s, s)

@@ -214,7 +214,7 @@ def _n_candidates(M: int, dt_factor: float) -> int:
 
 def _n_real(state: DSMCState) -> int:
     """Number of real particles (the arrays carry one extra, inert ghost when N is odd)."""
-    return state.v.shape[0] - (0 if state.ghost is None else 1)
+    return state.v.shape[-2] - (0 if state.ghost is None else 1)
 
 
 def _speed2_bound(v):
@@ -222,49 +222,18 @@ def _speed2_bound(v):
     return jnp.max(jnp.sum(v.astype(jnp.float64) ** 2, axis=-1))
 
 
-def _collide_step(state: DSMCState, consts: _Consts, vmax2, remaining, n_cand: int):
-    """One NTC collision step of length min(dt_ntc, remaining); returns (state, vmax2, dt).
+def _collide_candidates(consts: _Consts, va, vb, wa, wb, U, g_eff, real):
+    """The NTC test and the collision of one scene's candidate pairs (arrays (n_c, 2) and (n_c,)).
 
-    ``vmax2`` >= max_i |v_i|^2 on entry (a tracked bound, exact: it only grows between the
-    O(N) recomputations after each kick) and on exit.
+    A pair with |g| = |va - vb| collides iff x = U g_eff < |g| (and ``real``: no ghost); then
+    b = 2 x / |g| - 1 is uniform on (-1, 1) and the normal is n = sqrt(1 - b^2) g^ + b z x g^.
+    Returns (va', vb', wa', wb', accept), unchanged where not accepted.
     """
-    v, w = state.v, state.w
-    dtype = v.dtype
-    M = v.shape[0]  # even: N, or N + 1 with a ghost (v = w = 0, never collides, never kicked)
-    N = _n_real(state)
-    half = M // 2
-    # fraction of candidate pairs without the ghost (the ghost is in one half: 1 / half of them)
-    q = 1.0 - (M - N) / half
-    u = _bits(consts.base, state.step * np.uint64(n_cand + 2), n_cand + 2)
-    sa = ((u[0] >> np.uint64(11)).astype(jnp.float64) * (2.0**-53) * half).astype(jnp.int32)
-    sb = ((u[1] >> np.uint64(11)).astype(jnp.float64) * (2.0**-53) * half).astype(jnp.int32)
-    U = ((u[2:] >> np.uint64(11)).astype(jnp.float64) + 0.5) * (2.0**-53)
-
-    g_max = 2.0 * jnp.sqrt(vmax2)
-    safe_g = jnp.where(g_max > 0, g_max, 1.0)
-    dt_full = jnp.where(g_max > 0, 2.0 * n_cand * q / (N * consts.rate * safe_g), jnp.inf)
-    dt = jnp.minimum(dt_full, remaining)
-    # a candidate collides with probability P = (dt / dt_full) |g| / g_max <= 1
-    g_eff = (safe_g * jnp.where(dt > 0, dt_full / jnp.where(dt > 0, dt, 1.0), jnp.inf)).astype(dtype)
-
-    j = jnp.arange(n_cand, dtype=jnp.int32)
-    full = n_cand == half  # every A-B pair of a random rotation: static slices and a roll, no gathers
-    if full:
-        shift = (sb - sa) % half
-        ia = j
-        ib = half + (j + shift) % half
-        va, wa = v[:half], w[:half]
-        vb, wb = jnp.roll(v[half:], -shift, axis=0), jnp.roll(w[half:], -shift)
-    else:
-        ia = (sa + j) % half
-        ib = half + (sb + j) % half
-        va, vb, wa, wb = v[ia], v[ib], w[ia], w[ib]
+    dtype = va.dtype
     g = va - vb
     gabs = jnp.sqrt(jnp.sum(g * g, axis=-1))
-    x = U.astype(dtype) * g_eff  # accept iff U < |g| / g_eff; then b = 2 U g_eff / |g| - 1
-    accept = x < gabs
-    if state.ghost is not None:
-        accept = accept & (ia != state.ghost) & (ib != state.ghost)
+    x = U * g_eff  # accept iff U < |g| / g_eff; then b = 2 U g_eff / |g| - 1
+    accept = (x < gabs) & real
     ok = gabs > 0
     gs = jnp.where(ok, gabs, 1.0)
     b = jnp.where(accept, 2.0 * x / gs - 1.0, 0.0)
@@ -275,19 +244,65 @@ def _collide_step(state: DSMCState, consts: _Consts, vmax2, remaining, n_cand: i
     va2, vb2, wa2, wb2, _ = collide(rule, va, vb, wa, wb, normal, radius=consts.radius.astype(dtype),
                                     mass=consts.mass.astype(dtype))
     acc2 = accept[:, None]
-    va2 = jnp.where(acc2, va2, va)
-    vb2 = jnp.where(acc2, vb2, vb)
-    wa2 = jnp.where(accept, wa2, wa)
-    wb2 = jnp.where(accept, wb2, wb)
-    if full:
-        v = jnp.concatenate([va2, jnp.roll(vb2, shift, axis=0)], axis=0)
-        w = jnp.concatenate([wa2, jnp.roll(wb2, shift)])
+    return (jnp.where(acc2, va2, va), jnp.where(acc2, vb2, vb), jnp.where(accept, wa2, wa),
+            jnp.where(accept, wb2, wb), accept)
+
+
+def _collide_step(state: DSMCState, consts: _Consts, vmax2, remaining, n_cand: int):
+    """One NTC collision step of length min(dt_ntc, remaining) for a batch; returns (state, vmax2, dt).
+
+    Every leaf of ``state`` and ``consts`` and ``vmax2``, ``remaining`` carry a leading batch
+    axis B (B = 1 for a single scene). The candidates of all scenes are gathered from and
+    scattered back into the velocities flattened to (B M, 2) with row indices b M + i: XLA's
+    CPU backend runs such row gathers ~20x faster than the batched gathers a ``vmap`` of the
+    one-scene step produces (measured at B = 8, N = 11025: ~19 us -> ~1 us per gather). The
+    arithmetic is the same per scene, so results do not depend on B.
+
+    ``vmax2`` >= max_i |v_i|^2 on entry (a tracked bound, exact: it only grows between the
+    O(N) recomputations after each kick) and on exit.
+    """
+    v, w = state.v, state.w
+    dtype = v.dtype
+    B, M = v.shape[0], v.shape[1]  # M even: N, or N + 1 with a ghost (v = w = 0, never collides, never kicked)
+    N = _n_real(state)
+    half = M // 2
+    # fraction of candidate pairs without the ghost (the ghost is in one half: 1 / half of them)
+    q = 1.0 - (M - N) / half
+    u = jax.vmap(lambda base, k: _bits(base, k, n_cand + 2))(consts.base, state.step * np.uint64(n_cand + 2))
+    sa = ((u[:, 0] >> np.uint64(11)).astype(jnp.float64) * (2.0**-53) * half).astype(jnp.int32)
+    sb = ((u[:, 1] >> np.uint64(11)).astype(jnp.float64) * (2.0**-53) * half).astype(jnp.int32)
+    U = ((u[:, 2:] >> np.uint64(11)).astype(jnp.float64) + 0.5) * (2.0**-53)
+
+    g_max = 2.0 * jnp.sqrt(vmax2)
+    safe_g = jnp.where(g_max > 0, g_max, 1.0)
+    dt_full = jnp.where(g_max > 0, 2.0 * n_cand * q / (N * consts.rate * safe_g), jnp.inf)
+    dt = jnp.minimum(dt_full, remaining)
+    # a candidate collides with probability P = (dt / dt_full) |g| / g_max <= 1
+    g_eff = (safe_g * jnp.where(dt > 0, dt_full / jnp.where(dt > 0, dt, 1.0), jnp.inf)).astype(dtype)
+
+    j = jnp.arange(n_cand, dtype=jnp.int32)[None, :]
+    if n_cand == half:  # every A-B pair of a random rotation of B against A
+        ia = jnp.broadcast_to(j, (B, n_cand))
+        ib = half + (j + ((sb - sa) % half)[:, None]) % half
     else:
-        v = v.at[ia].set(va2, unique_indices=True).at[ib].set(vb2, unique_indices=True)
-        w = w.at[ia].set(wa2, unique_indices=True).at[ib].set(wb2, unique_indices=True)
-    vmax2 = jnp.maximum(vmax2, jnp.maximum(_speed2_bound(va2), _speed2_bound(vb2)))
-    new = state._replace(v=v, w=w, step=state.step + jnp.where(dt > 0, np.uint64(1), np.uint64(0)),
-                         collisions=state.collisions + jnp.sum(accept, dtype=jnp.int64))
+        ia = (sa[:, None] + j) % half
+        ib = half + (sb[:, None] + j) % half
+    row = (M * jnp.arange(B, dtype=jnp.int32))[:, None]
+    fa, fb = ia + row, ib + row  # rows of the flattened (B M) arrays
+    vf, wf = v.reshape(B * M, 2), w.reshape(B * M)
+    va, vb, wa, wb = vf[fa], vf[fb], wf[fa], wf[fb]  # (B, n_c, 2), (B, n_c)
+    if state.ghost is not None:
+        real = (ia != state.ghost[:, None]) & (ib != state.ghost[:, None])
+    else:
+        real = jnp.ones(ia.shape, bool)
+    va2, vb2, wa2, wb2, accept = jax.vmap(_collide_candidates)(consts, va, vb, wa, wb, U.astype(dtype), g_eff, real)
+    vf = vf.at[fa].set(va2, unique_indices=True).at[fb].set(vb2, unique_indices=True)
+    wf = wf.at[fa].set(wa2, unique_indices=True).at[fb].set(wb2, unique_indices=True)
+    sp2 = jnp.maximum(jnp.sum(va2.astype(jnp.float64) ** 2, axis=-1), jnp.sum(vb2.astype(jnp.float64) ** 2, axis=-1))
+    vmax2 = jnp.maximum(vmax2, jnp.max(sp2, axis=-1))
+    new = state._replace(v=vf.reshape(B, M, 2), w=wf.reshape(B, M),
+                         step=state.step + jnp.where(dt > 0, np.uint64(1), np.uint64(0)),
+                         collisions=state.collisions + jnp.sum(accept, axis=-1, dtype=jnp.int64))
     return new, vmax2, dt
 
 
@@ -351,7 +366,7 @@ def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int):
     slot used) until the others catch up, so every scene follows exactly the trajectory it
     has alone, and no step costs O(N) (a vmapped while loop would select whole states).
     """
-    step = jax.vmap(_collide_step, in_axes=(0, 0, 0, 0, None))
+    step = _collide_step
     kick = jax.vmap(_kick)
     span = jax.vmap(_kick_span)(state, consts)
     n_k = jnp.where(delta > 0, jnp.maximum(1.0, jnp.ceil(delta / span - 1e-9)), 1.0)
