@@ -331,31 +331,37 @@ def _kick(state: DSMCState, consts: _Consts, span):
     return state._replace(v=v + amp.astype(dtype) * z, last_dt=span)
 
 
-def _kick_span(state: DSMCState, consts: _Consts):
-    """Time between kicks: m xi0^2 span = kick_sawtooth x T_tr (inf without driving) [time]."""
-    v = state.v.astype(jnp.float64)
-    N = _n_real(state)
-    mean_v = jnp.sum(v, axis=0) / N
-    T_tr = 0.5 * consts.mass * (jnp.sum(v * v) / N - jnp.sum(mean_v**2))
+def _kick_span(state: DSMCState, consts: _Consts, T_tr=None):
+    """Time between kicks: m xi0^2 span = kick_sawtooth x T_tr (inf without driving) [time].
+
+    ``T_tr``: the state's m <|v - V|^2> / 2 if already known (``_temperatures``' third value).
+    """
+    if T_tr is None:
+        v = state.v.astype(jnp.float64)
+        N = _n_real(state)
+        mean_v = jnp.sum(v, axis=0) / N
+        T_tr = 0.5 * consts.mass * (jnp.sum(v * v) / N - jnp.sum(mean_v**2))
     power = consts.mass * consts.xi0**2
     return jnp.where(power > 0, consts.kick_sawtooth * T_tr / jnp.where(power > 0, power, 1.0), jnp.inf)
 
 
 def _temperatures(state: DSMCState, consts: _Consts):
-    """(T_tr at the saw-tooth mid-point, T_rot) [energy] (the ghost, at rest, adds nothing)."""
+    """(T_tr at the saw-tooth mid-point, T_rot, T_tr now) [energy] (the ghost, at rest, adds nothing)."""
     v = state.v.astype(jnp.float64)
     N = _n_real(state)
     mean_v = jnp.sum(v, axis=0) / N
-    T_tr = 0.5 * consts.mass * (jnp.sum(v * v) / N - jnp.sum(mean_v**2))
-    T_tr = T_tr - 0.5 * consts.mass * consts.xi0**2 * (1.0 - 1.0 / N) * state.last_dt
+    T_now = 0.5 * consts.mass * (jnp.sum(v * v) / N - jnp.sum(mean_v**2))
+    T_tr = T_now - 0.5 * consts.mass * consts.xi0**2 * (1.0 - 1.0 / N) * state.last_dt
     T_rot = consts.inertia * jnp.sum(state.w.astype(jnp.float64) ** 2) / N
-    return T_tr, T_rot
+    return T_tr, T_rot, T_now
 
 
-def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int):
+def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int, vmax2, span):
     """Advance a batch (leading axis on every leaf) by exactly ``delta`` (B,) [time].
 
-    Returns (state, steps (B,)). Each scene's interval is tiled by n_k = ceil(delta / span)
+    ``vmax2`` (B,) = max_i |v_i|^2 and ``span`` (B,) = ``_kick_span`` of the state (carried from
+    the previous interval: the re-mix permutes the particles, which leaves both unchanged).
+    Returns (state, steps (B,), vmax2). Each scene's interval is tiled by n_k = ceil(delta / span)
     equal kick spans s = delta / n_k (span from ``_kick_span`` at the interval's start);
     collision steps are shortened to land on each kick time k s, and a kick for s follows.
     Equal spans make the sample taken after the interval's last kick, minus half its expected
@@ -368,7 +374,6 @@ def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int):
     """
     step = _collide_step
     kick = jax.vmap(_kick)
-    span = jax.vmap(_kick_span)(state, consts)
     n_k = jnp.where(delta > 0, jnp.maximum(1.0, jnp.ceil(delta / span - 1e-9)), 1.0)
     s_k = delta / n_k
     bound = jax.vmap(_speed2_bound)
@@ -401,9 +406,9 @@ def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int):
         return s, jnp.where(running, bound(s.v), vmax2), tau, t_kick, k + running, n
 
     z = jnp.zeros_like(delta)
-    init = (state, bound(state.v), z, z, z, jnp.zeros(delta.shape, jnp.int64))
-    state, _, _, _, _, n = jax.lax.while_loop(outer_cond, outer_body, init)
-    return state, n
+    init = (state, vmax2, z, z, z, jnp.zeros(delta.shape, jnp.int64))
+    state, vmax2, _, _, _, n = jax.lax.while_loop(outer_cond, outer_body, init)
+    return state, n, vmax2
 
 
 def _remix(state: DSMCState, consts: _Consts):
@@ -426,13 +431,16 @@ def _advance(state: DSMCState, consts: _Consts, deltas, n_cand: int):
     """
     _TRACES["advance"] += 1
 
-    def one(s, delta):
+    def one(carry, delta):
+        s, vmax2, span = carry
         s = jax.vmap(_remix)(s, consts)
-        s, n = _advance_interval(s, consts, delta, n_cand)
-        T_tr, T_rot = jax.vmap(_temperatures)(s, consts)
-        return s, {"T_tr": T_tr, "T_rot": T_rot, "collisions": s.collisions, "steps": n}
+        s, n, vmax2 = _advance_interval(s, consts, delta, n_cand, vmax2, span)
+        T_tr, T_rot, T_now = jax.vmap(_temperatures)(s, consts)
+        span = jax.vmap(_kick_span)(s, consts, T_now)
+        return (s, vmax2, span), {"T_tr": T_tr, "T_rot": T_rot, "collisions": s.collisions, "steps": n}
 
-    state, out = jax.lax.scan(one, state, deltas.T)
+    init = (state, jax.vmap(_speed2_bound)(state.v), jax.vmap(_kick_span)(state, consts))
+    (state, _, _), out = jax.lax.scan(one, init, deltas.T)
     return state, {k: x.T for k, x in out.items()}
 
 
@@ -633,7 +641,7 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
         if driven and chunk == n_eq_chunks:
             # t = 0: record the initial sample, reset the collision counter
             state = state._replace(collisions=jnp.zeros_like(state.collisions), last_dt=jnp.zeros_like(state.last_dt))
-            T_tr0, T_rot0 = (jax.vmap(_temperatures) if batched else _temperatures)(state, consts_run)
+            T_tr0, T_rot0, _ = (jax.vmap(_temperatures) if batched else _temperatures)(state, consts_run)
             samples["T_tr"][:, 0] = np.atleast_1d(np.asarray(T_tr0))
             samples["T_rot"][:, 0] = np.atleast_1d(np.asarray(T_rot0))
         c = chunk - n_eq_chunks
