@@ -13,6 +13,17 @@ paper-fig2-rtm0.4 (r_n = 0.95, r_t^m = 0.4, mu = 0.5, phi = 0.34) for 10 time un
 equilibration; collisions counted over all scenes of the batch. ``--engine-file`` loads another
 version of roughgas/dsmc.py (the pre-change engine) as ``roughgas._dsmc_other``; its rows use
 its own default dt_factor.
+
+``--goal [FILE ...]``: the issue-5 metric, info["collisions_per_s"] (collisions over the driven
+chunks that did not compile, divided by their wall time) of ``run_batch`` at N = 11025, the
+median of GOAL_REPEATS runs, for one scene and (as a separate number) summed over a vmapped
+batch of 8; the engines (each FILE a version of roughgas/dsmc.py, "current" the installed one)
+run interleaved in one process so that they see the same machine load:
+
+    git show 46a5fe2:src/roughgas/dsmc.py > /tmp/dsmc_prev.py
+    python benchmarks/engines/throughput.py --goal /tmp/dsmc_prev.py current --tag 2cores
+    taskset -c 0 python benchmarks/engines/throughput.py --goal /tmp/dsmc_prev.py current --tag 1core
+    # -> results/throughput_goal_<tag>.json
 """
 
 from __future__ import annotations
@@ -27,19 +38,20 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 REPEATS = 3
+GOAL_REPEATS = 7
 CONFIGS = ((11025, 1), (11025, 8), (1000, 32), (2000, 1))  # (N, batch)
 
 
-def _engine(path):
+def _engine(path, name="_dsmc_other"):
     import roughgas  # noqa: F401  (float64, package context for the relative imports)
 
     if path is None:
         from roughgas import dsmc
 
         return dsmc
-    spec = importlib.util.spec_from_file_location("roughgas._dsmc_other", path)
+    spec = importlib.util.spec_from_file_location(f"roughgas.{name}", path)
     mod = importlib.util.module_from_spec(spec)
-    sys.modules["roughgas._dsmc_other"] = mod
+    sys.modules[f"roughgas.{name}"] = mod
     spec.loader.exec_module(mod)
     return mod
 
@@ -72,6 +84,35 @@ def measure(path, tag):
     write_json_atomic(HERE / "results" / f"throughput_{tag}.json", {"rows": rows})
 
 
+def goal(paths, tag):
+    import statistics
+
+    from roughgas.io import write_json_atomic
+    from roughgas.scenes import load_scene
+
+    engines = [(p, _engine(None if p == "current" else p, f"_dsmc_goal{i}")) for i, p in enumerate(paths)]
+    rows = []
+    for B in (1, 8):
+        scenes = [load_scene("paper-fig2-rtm0.4").replace(**{
+            "particles.N": 11025, "protocol.duration": 10.0, "protocol.equilibration_time": 0.0,
+            "protocol.seed": s}) for s in range(B)]
+        for _, mod in engines:
+            mod.run_batch(scenes)  # compile
+        rates = {p: [] for p, _ in engines}
+        loads = []
+        for _ in range(GOAL_REPEATS):
+            for p, mod in engines:
+                rates[p].append(mod.run_batch(scenes)[0].info["collisions_per_s"])
+            loads.append(os.getloadavg()[0])
+        for p, _ in engines:
+            row = {"engine": p, "N": 11025, "batch": B, "median_collisions_per_s": statistics.median(rates[p]),
+                   "runs": rates[p], "loadavg": [min(loads), max(loads)]}
+            rows.append(row)
+            print(f"{p:30s} batch {B}: median {row['median_collisions_per_s']:.3g} collisions/s "
+                  f"(runs {min(rates[p]):.3g}..{max(rates[p]):.3g}; load {min(loads):.1f}-{max(loads):.1f})", flush=True)
+    write_json_atomic(HERE / "results" / f"throughput_goal_{tag}.json", {"rows": rows})
+
+
 def table():
     from roughgas.io import write_text_atomic
 
@@ -96,8 +137,11 @@ def main():
     ap.add_argument("--engine-file", default=None)
     ap.add_argument("--tag", default="after")
     ap.add_argument("--table", action="store_true")
+    ap.add_argument("--goal", nargs="+", metavar="FILE", default=None)
     a = ap.parse_args()
-    if a.table:
+    if a.goal:
+        goal(a.goal, a.tag)
+    elif a.table:
         table()
     else:
         measure(a.engine_file, a.tag)
