@@ -26,10 +26,13 @@ def test_pairs_equal_brute_force(n, box):
     spec, pairs = nb.allocate(jnp.asarray(pos), box, 1.0, 0.2, cell_capacity=n)
     assert spec.n_cells == int(box // 1.2) if box // 1.2 >= 3 else spec.n_cells == 0
     valid = np.asarray(pairs.valid)
-    got = set(zip(np.asarray(pairs.i)[valid].tolist(), np.asarray(pairs.j)[valid].tolist()))
+    i, j = np.asarray(pairs.i)[valid], np.asarray(pairs.j)[valid]
+    got = set(zip(np.minimum(i, j).tolist(), np.maximum(i, j).tolist()))
     assert got == _brute(pos, box, 1.2)
+    assert len(got) == int(valid.sum())  # each pair once
     key = np.asarray(pairs.key)
-    assert np.all(np.diff(key) > 0) or np.all(np.diff(key[valid]) > 0)
+    np.testing.assert_array_equal(key[valid], np.minimum(i, j) * n + np.maximum(i, j))
+    assert np.all(key[~valid] == n * n)
     assert np.all(np.diff(np.asarray(pairs.i)) >= 0)  # sorted i (sorted scatter)
     assert not bool(pairs.overflow)
 
@@ -67,10 +70,17 @@ def test_cell_bound_holds_for_dense_packing():
 
 
 def test_carry_by_key():
-    old = jnp.asarray([3, 7, 12, 100], jnp.int64)
-    new = jnp.asarray([1, 7, 12, 50, 100], jnp.int64)
-    (xi,) = nb.carry(old, new, jnp.asarray([0.3, 0.7, 1.2, 10.0]))
-    np.testing.assert_array_equal(np.asarray(xi), [0.0, 0.7, 1.2, 0.0, 10.0])
+    """Unsorted keys; only pairs with history carry; the buffer's overflow is reported."""
+    old = jnp.asarray([100, 7, 3, 12, 25], jnp.int64)
+    new = jnp.asarray([12, 1, 100, 50, 7, 25], jnp.int64)
+    xi_old = jnp.asarray([10.0, 0.7, 0.3, 1.2, 0.0])
+    ov_old = jnp.asarray([0.0, 0.0, 0.0, 0.0, 0.0])
+    for cap in (None, 4):
+        xi, ov, lost = nb.carry(old, new, xi_old, ov_old, capacity=cap)
+        np.testing.assert_array_equal(np.asarray(xi), [1.2, 0.0, 10.0, 0.0, 0.7, 0.0])
+        assert not bool(lost) and np.all(np.asarray(ov) == 0.0)
+    xi, _, lost = nb.carry(old, new, xi_old, ov_old, capacity=3)  # 4 pairs with history
+    assert bool(lost)
 
 
 def test_rebuild_criterion_is_half_skin():

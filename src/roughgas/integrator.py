@@ -37,6 +37,7 @@ import jax
 import jax.numpy as jnp
 
 from . import neighbors as nb
+from ._rng import normals
 from .contact import ContactLaw, pair_forces
 
 __all__ = ["Config", "Params", "State", "make_stepper", "batched_step", "kick", "observables", "energy"]
@@ -234,11 +235,14 @@ def _drift(cfg: Config, s: State, dt) -> State:
 
 def _rebuild(cfg: Config, s: State) -> State:
     new = nb.build(cfg.spec, s.position)
-    xi, overlap, trial = nb.carry(s.pairs.key, new.key, s.xi, s.overlap, s.trial)
+    # pairs with history are touching (or just ended): bounded by the active-pair buffer or a
+    # window's subsystem; an overflow re-allocates like any other
+    cap = max(cfg.active_capacity, cfg.window_pairs) if cfg.active_capacity > 0 else None
+    xi, overlap, trial, lost = nb.carry(s.pairs.key, new.key, s.xi, s.overlap, s.trial, capacity=cap)
     return eqx.tree_at(
         lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.overflow, z.rebuilds),
         s,
-        (new, xi, overlap, trial, s.overflow | new.overflow, s.rebuilds + 1),
+        (new, xi, overlap, trial, s.overflow | new.overflow | lost, s.rebuilds + 1),
     )
 
 
@@ -309,8 +313,12 @@ def batched_step(cfg: Config, s: State, params: Params) -> State:
 
 
 def kick(cfg: Config, s: State, params: Params, key) -> State:
-    """Driving kick: v += xi0 sqrt(dt_dr) (N(0,1) - mean) per component (dt_dr = params.kick_dt)."""
-    dv = jax.random.normal(key, (cfg.n, 2), s.velocity.dtype)
+    """Driving kick: v += xi0 sqrt(dt_dr) (N(0,1) - mean) per component (dt_dr = params.kick_dt).
+
+    The normals come from ``roughgas._rng`` (SplitMix64 + Box-Muller, ~10x cheaper than
+    ``jax.random.normal`` here) keyed by ``key``.
+    """
+    dv = normals(key, (cfg.n, 2)).astype(s.velocity.dtype)
     dv = dv - jnp.mean(dv, axis=0)
     amp = params.xi0 * jnp.sqrt(params.kick_dt)
     return eqx.tree_at(lambda z: z.velocity, s, s.velocity + amp * dv)

@@ -1,7 +1,9 @@
 r"""Candidate-pair list for discs in a periodic square box: cell list + Verlet skin.
 
-The list holds every pair (i < j) with centre distance below ``cutoff = diameter + skin`` at
-the time it was built, as keys ``i N + j`` sorted ascending (padding: the sentinel ``N^2``).
+The list holds every pair with centre distance below ``cutoff = diameter + skin`` at the time
+it was built, once each, with ``i`` ascending (rows of a particle-major list: sorted scatters)
+and the canonical key ``min(i, j) N + max(i, j)`` (padding: the sentinel ``N^2``); keys are
+not sorted (sorting them cost ~25% of a rebuild), ``carry`` matches them.
 If no particle has moved more than ``skin / 2`` since (minimum image), every pair now closer
 than the diameter is in the list, so contacts are never missed; ``needs_rebuild`` tests that.
 
@@ -60,8 +62,8 @@ class PairList(eqx.Module):
     """Candidate pairs (arrays of length P) and the positions they were built from.
 
     Attributes:
-        i, j: particle indices, i < j for real pairs, N - 1 for padding (int32); i is sorted.
-        key: i N + j, sorted ascending; padding N^2 (int64).
+        i, j: particle indices, N - 1 for padding (int32); i is sorted.
+        key: min(i, j) N + max(i, j), unique per pair (not sorted); padding N^2 (int64).
         reference: positions at build time, shape (N, 2) [length].
         n_pairs: number of real pairs found (may exceed P when overflowing).
         overflow: a cell or the list was too small; the list is then incomplete.
@@ -172,14 +174,24 @@ def build(spec: NeighborSpec, position) -> PairList:
         real = (cand < n) & jnp.where(own, cand > me, True)
         dr = minimum_image(position[jnp.where(real, cand, 0)] - position[:, None, :], box)
         mask = real & (jnp.sum(dr * dr, axis=-1) < cut2)
-        lo = jnp.minimum(me, cand)
-        hi = jnp.maximum(me, cand)
-        key, n_pairs = _compact(mask, lo, hi, n, spec.pair_capacity)
-    sentinel = jnp.asarray(n, jnp.int64) * n
-    valid = key < sentinel
-    # padding points at particle N-1 so that i stays sorted (keys are) for sorted scatters
-    i = jnp.where(valid, key // n, n - 1).astype(jnp.int32)
-    j = jnp.where(valid, key % n, n - 1).astype(jnp.int32)
+        # particle-major compaction: row offsets by a prefix sum over N, ranks within the
+        # (5 cap)-wide rows; keeps i = me ascending without sorting P keys
+        row_count = jnp.sum(mask, axis=1, dtype=jnp.int32)
+        n_pairs = jnp.sum(row_count)
+        row_start = jax.lax.associative_scan(jnp.add, row_count) - row_count  # cumsum: ~3x slower on CPU
+        target = jnp.where(mask, row_start[:, None] + jnp.cumsum(mask, axis=1, dtype=jnp.int32) - 1, spec.pair_capacity)
+        pad = jnp.full((spec.pair_capacity,), n - 1, jnp.int32)
+        i = pad.at[target.ravel()].set(jnp.broadcast_to(me, mask.shape).ravel(), mode="drop")
+        j = pad.at[target.ravel()].set(cand.ravel(), mode="drop")
+        valid = jnp.arange(spec.pair_capacity) < n_pairs
+        sentinel = jnp.asarray(n, jnp.int64) * n
+        key = jnp.where(valid, jnp.minimum(i, j).astype(jnp.int64) * n + jnp.maximum(i, j), sentinel)
+    if spec.n_cells == 0:
+        sentinel = jnp.asarray(n, jnp.int64) * n
+        valid = key < sentinel
+        # padding points at particle N-1 so that i stays sorted (keys are) for sorted scatters
+        i = jnp.where(valid, key // n, n - 1).astype(jnp.int32)
+        j = jnp.where(valid, key % n, n - 1).astype(jnp.int32)
     overflow = cell_overflow | (n_pairs > spec.pair_capacity)
     return PairList(i=i, j=j, key=key, reference=position, n_pairs=n_pairs, overflow=overflow)
 
@@ -190,15 +202,32 @@ def needs_rebuild(pairs: PairList, position, box: float, skin: float):
     return jnp.max(jnp.sum(d * d, axis=-1)) > (0.5 * skin) ** 2
 
 
-def carry(old_key, new_key, *history):
+def carry(old_key, new_key, *history, capacity: int | None = None):
     """Per-pair history (arrays aligned with ``old_key``) moved onto ``new_key``'s pairs.
 
-    Pairs are matched by key with ``searchsorted`` (both key arrays sorted); pairs new to the
-    list get zeros (False). Returns a tuple aligned with ``new_key``.
+    Pairs are matched by key (keys need not be sorted). Only pairs with some non-zero history
+    can carry anything: they are compacted into a buffer of ``capacity`` (default: all), whose
+    keys are sorted and searched; pairs new to the list get zeros (False).
+    Returns ``(history aligned with new_key..., overflow)``; overflow: more than ``capacity``
+    pairs had history (the excess was dropped; the caller must re-allocate and repeat).
     """
-    pos = jnp.clip(jnp.searchsorted(old_key, new_key), 0, old_key.shape[0] - 1)
-    found = old_key[pos] == new_key
-    return tuple(jnp.where(found, h[pos], jnp.zeros((), h.dtype)) for h in history)
+    p = old_key.shape[0]
+    cap = p if capacity is None else min(int(capacity), p)
+    has = jnp.zeros((p,), bool)
+    for h in history:
+        has = has | (h != 0)
+    idx = compact_indices(has, cap)
+    overflow = jnp.sum(has) > cap
+    sentinel = jnp.iinfo(old_key.dtype).max
+    small = jnp.where(idx < p, old_key[jnp.minimum(idx, p - 1)], sentinel)
+    order = jnp.argsort(small)
+    keys = small[order]
+    src = jnp.minimum(idx[order], p - 1)
+    pos = jnp.clip(jnp.searchsorted(keys, new_key), 0, cap - 1)
+    found = (keys[pos] == new_key) & (keys[pos] != sentinel)
+    take = src[pos]
+    out = tuple(jnp.where(found, h[take], jnp.zeros((), h.dtype)) for h in history)
+    return out + (overflow,)
 
 
 def allocate(position, box: float, diameter: float, skin: float, *, pair_capacity: int | None = None,
