@@ -253,10 +253,11 @@ def _collide_step(state: DSMCState, consts: _Consts, vmax2, remaining, n_cand: i
 
     Every leaf of ``state`` and ``consts`` and ``vmax2``, ``remaining`` carry a leading batch
     axis B (B = 1 for a single scene). The candidates of all scenes are gathered from and
-    scattered back into the velocities flattened to (B M, 2) with row indices b M + i: XLA's
-    CPU backend runs such row gathers ~20x faster than the batched gathers a ``vmap`` of the
-    one-scene step produces (measured at B = 8, N = 11025: ~19 us -> ~1 us per gather). The
-    arithmetic is the same per scene, so results do not depend on B.
+    scattered back into the arrays flattened to (B M, ...) with row indices b M + i (plain row
+    gathers and scatters; a ``vmap`` of a one-scene step gives batched gathers, which XLA's CPU
+    backend runs more slowly: the engine's chunk was ~6% faster for one scene and 5-13% for a
+    batch of 8, benchmarks/engines/throughput.md); the per-pair arithmetic
+    (``_collide_candidates``) is vmapped. Results are bitwise those of the one-scene step.
 
     ``vmax2`` >= max_i |v_i|^2 on entry (a tracked bound, exact: it only grows between the
     O(N) recomputations after each kick) and on exit.
