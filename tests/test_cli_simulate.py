@@ -53,6 +53,7 @@ def test_overrides_and_engine_arguments(tmp_path, stand_in):
     (call,) = stand_in.calls
     s = call["scene"]
     assert (s.particles.N, s.protocol.duration, s.protocol.seed) == (100, 3.0, 11)
+    assert s.numerics.stepping == "windowed"  # the default
     assert s.particles.area_fraction == 0.05  # the rest of the packaged scene is kept
     assert call["checkpoint_dir"] == str(out) and call["resume"] is True and call["progress"] is False
     meta = json.loads((out / "meta.json").read_text())
@@ -60,6 +61,11 @@ def test_overrides_and_engine_arguments(tmp_path, stand_in):
     # steady window: t >= 1.5, where 2 - exp(-t) has relaxed to within 0.22 of 2: mean over the
     # window is 2 - (exp(-1.5) - exp(-3))/1.5 = 1.884 within noise 0.01/sqrt(16).
     assert meta["steady"]["T_tr"] == pytest.approx(2 - (math.exp(-1.5) - math.exp(-3)) / 1.5, abs=0.02)
+
+
+def test_stepping_override(tmp_path, stand_in):
+    assert main(["simulate", "demo", "--out", str(tmp_path / "r"), "--stepping", "uniform", "--no-progress"]) == 0
+    assert stand_in.calls[0]["scene"].numerics.stepping == "uniform"
 
 
 def test_progress_defaults_to_off_when_stderr_is_not_a_terminal(tmp_path, stand_in):

@@ -144,3 +144,24 @@ def test_overflowing_capacity_is_redone_exactly(gas):
     assert int(a.fallbacks[0]) == 1
     assert int(a.active_peak[0, 0]) > 4
     assert float(jnp.max(jnp.abs(a.velocity - b.velocity))) == 0.0
+
+
+def test_run_level_windowed_equals_uniform():
+    """The whole protocol (equilibration, switch-on, kicks, sampling, rebuilds) with windows and
+    with uniform steps: the same T_tr, T_rot and collision counts. N = 400, phi = 0.34, r_n =
+    0.9, mu = 0.5, 1.5 time units (~6 collisions per disc): chaos amplifies the ~1e-15
+    differences to 1.2e-7 by the last sample (measured; independent trajectories differ by
+    ~1e-2, the run's noise); rtol 1e-5. The windows kept < 1/4 of the discs in fine steps and
+    were redone at most once (the lattice start)."""
+    from roughgas.scenes import load_scene
+
+    base = {"particles.N": 400, "protocol.duration": 1.0, "protocol.equilibration_time": 0.5,
+            "protocol.sample_interval": 0.1, "protocol.initial_temperature": 1.5}
+    runs = {st: sim.run(load_scene("demo").replace(**base, **{"numerics.stepping": st})) for st in ("windowed", "uniform")}
+    w, u = runs["windowed"], runs["uniform"]
+    np.testing.assert_allclose(w.T_tr, u.T_tr, rtol=1e-5)
+    np.testing.assert_allclose(w.T_rot, u.T_rot, rtol=1e-5)
+    np.testing.assert_array_equal(w.collisions, u.collisions)
+    assert w.info["stepping"] == "windowed" and u.info["stepping"] == "uniform"
+    assert w.info["window_peak"][0] < 100
+    assert w.info["window_fallbacks"] <= 1

@@ -77,6 +77,7 @@ def test_out_of_range_collision_values_are_named(key, value, named):
         ({"numerics.steps_per_contact": 0.5}, "steps_per_contact"),
         ({"numerics.contact_time": -1.0}, "contact_time"),
         ({"numerics.dtype": "float16"}, "dtype"),
+        ({"numerics.stepping": "adaptive"}, "stepping"),
         ({"protocol.seed": -1}, "seed"),
     ],
 )

@@ -26,6 +26,14 @@ benchmarks/simulator/ measures error against cost and is what justifies these ch
   dt is then lowered so that sample_interval is a whole number of kick intervals.
 - kick interval: the largest number of steps with k dt <= 0.02 / nu(T_ref) (kicks 50 times
   per mean free time; the saw-tooth of T_tr is 2 gamma nu dt_dr ~ 0.3% high at phi = 0.34).
+- stepping "windowed" (``roughgas.multistep``): each kick interval is one window in which only
+  the discs that may touch take the fine steps (~4% of them at phi = 0.34) and the rest fly
+  straight; a window equals kick_interval uniform steps up to round-off (its bounds are
+  checked after it, a failed check redoes it uniformly, counted in info["window_fallbacks"]).
+  At N = 11025, phi = 0.34 it costs ~1/3 of uniform stepping per unit of simulated time
+  (benchmarks/simulator). The subsystem holds 0.06 N + 64 discs and as many pairs, grown
+  after a chunk whose windows overflowed; if more than half the discs need fine steps the run
+  continues uniformly (info["stepping"] says so). "uniform": every disc every step.
 - skin 0.3 d; neighbour capacity 1.5 x the pairs found (at least an estimate from the
   density), grown by 1.5 on overflow (the chunk is then repeated); the buffer of active
   (touching) pairs that get the full contact law each step holds 0.04 N + 64 pairs (about
@@ -685,6 +693,7 @@ def _run_scenes(scenes, progress=False, checkpoint_dir=None, resume=False) -> li
             "window_capacity": [eng.window_particles, eng.window_pairs],
             "window_reallocations": eng.window_reallocations,
             "window_fallbacks": int(np.asarray(state.fallbacks)[k]),
+            "window_peak": [int(x) for x in np.asarray(state.active_peak)[k]],
             "neighbor_reallocations": eng.reallocations,
             "neighbor_rebuilds": int(rebuilds[k]),
             "max_overlap": eng.max_overlap,

@@ -30,6 +30,9 @@ def register(sub) -> None:
     p.add_argument("--N", type=int, help="override [particles] N (number of particles)")
     p.add_argument("--duration", type=float, help="override [protocol] duration (time after driving starts)")
     p.add_argument("--seed", type=int, help="override [protocol] seed")
+    p.add_argument("--stepping", choices=("windowed", "uniform"),
+                   help="override [numerics] stepping of the soft engine: windowed (default: fine steps only "
+                        "near contacts, same trajectory) or uniform (every disc every step)")
     p.add_argument("--engine", choices=sorted(ENGINES), default="soft",
                    help="soft: soft-sphere DEM (default); dsmc: direct simulation Monte Carlo")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
@@ -53,7 +56,8 @@ def scene_with_overrides(args):
     from ..scenes import load_scene
 
     scene = load_scene(args.scene)
-    overrides = {"particles.N": args.N, "protocol.duration": args.duration, "protocol.seed": args.seed}
+    overrides = {"particles.N": args.N, "protocol.duration": args.duration, "protocol.seed": args.seed,
+                 "numerics.stepping": getattr(args, "stepping", None)}
     overrides = {k: v for k, v in overrides.items() if v is not None}
     return scene.replace(**overrides) if overrides else scene
 
