@@ -114,31 +114,48 @@ def main() -> None:
         scene = scene.replace(**{"protocol.duration": DURATION, "protocol.equilibration_time": EQUILIBRATION,
                                  "protocol.initial_temperature": float(ss.T_tr_eq),
                                  "protocol.initial_spin_temperature": float(ss.T_rot_eq)})
-        t0 = time.perf_counter()
-        ours = simulate.run(scene)
-        ours_wall = time.perf_counter() - t0
+        runs_ours, walls = {}, {}
+        for stepping in ("uniform", "windowed"):
+            t0 = time.perf_counter()
+            runs_ours[stepping] = simulate.run(scene.replace(**{"numerics.stepping": stepping}))
+            walls[stepping] = time.perf_counter() - t0
+        ours, uni = runs_ours["windowed"], runs_ours["uniform"]
         info = ours.info
         cfg = lammps_config(scene, info, "gas")
         lam = lammps(cfg)
         lam_res = RunResult(np.array(lam["t"]), np.array(lam["T_tr"]), np.array(lam["T_rot"]),
                             np.zeros(len(lam["t"])), {"N": scene.particles.N})
         s_ours = measured_steady_state(ours)
+        s_uni = measured_steady_state(uni)
         s_lam = measured_steady_state(lam_res)
         diff = s_ours["T_tr"] - s_lam["T_tr"]
         diff_err = float(np.hypot(s_ours["T_tr_err"], s_lam["T_tr_err"]))
+        n, dt = scene.particles.N, info["dt"]
+        # wall seconds per unit of simulated time: N particle-steps per step, 1/dt steps per time unit
+        per_time = {k: n / (psps * dt) for k, psps in (("uniform", uni.info["particle_steps_per_s"]),
+                                                        ("windowed", info["particle_steps_per_s"]),
+                                                        ("lammps", lam["particle_steps_per_s"]))}
         row = dict(
-            scene=name, N=scene.particles.N, dt=info["dt"], t_n=info["t_n"], kick_interval=cfg["kick_interval"],
-            ours_psps=info["particle_steps_per_s"], lammps_psps=lam["particle_steps_per_s"],
+            scene=name, N=n, dt=dt, t_n=info["t_n"], kick_interval=cfg["kick_interval"],
+            uniform_psps=uni.info["particle_steps_per_s"], ours_psps=info["particle_steps_per_s"],
+            lammps_psps=lam["particle_steps_per_s"],
+            ratio_per_step=uni.info["particle_steps_per_s"] / lam["particle_steps_per_s"],
             ratio=info["particle_steps_per_s"] / lam["particle_steps_per_s"],
+            s_per_time_uniform=per_time["uniform"], s_per_time_windowed=per_time["windowed"],
+            s_per_time_lammps=per_time["lammps"],
+            window_fallbacks=info["window_fallbacks"],
+            T_uniform=s_uni["T_tr"], T_uniform_err=s_uni["T_tr_err"],
             T_ours=s_ours["T_tr"], T_ours_err=s_ours["T_tr_err"], T_lammps=s_lam["T_tr"], T_lammps_err=s_lam["T_tr_err"],
             rel_diff=diff / s_lam["T_tr"], diff_sigma=diff / diff_err if diff_err > 0 else float("nan"),
-            R_ours=s_ours["R"], R_ours_err=s_ours["R_err"], R_lammps=s_lam["R"], R_lammps_err=s_lam["R_err"],
-            ours_wall_s=ours_wall, ours_compile_s=info.get("compile_s"), lammps_run_s=lam["run_s"],
+            R_ours=s_ours["R"], R_ours_err=s_ours["R_err"], R_uniform=s_uni["R"], R_lammps=s_lam["R"], R_lammps_err=s_lam["R_err"],
+            ours_wall_s=walls["windowed"], uniform_wall_s=walls["uniform"], ours_compile_s=info.get("compile_s"),
+            lammps_run_s=lam["run_s"],
         )
         rows.append(row)
         runs[name] = dict(ours=dict(t=ours.t.tolist(), T_tr=np.asarray(ours.T_tr).tolist(), T_rot=np.asarray(ours.T_rot).tolist()),
-                          lammps=dict(t=lam["t"], T_tr=lam["T_tr"], T_rot=lam["T_rot"]), steady_ours=s_ours, steady_lammps=s_lam,
-                          lammps_version=lam["lammps_version"])
+                          uniform=dict(t=uni.t.tolist(), T_tr=np.asarray(uni.T_tr).tolist(), T_rot=np.asarray(uni.T_rot).tolist()),
+                          lammps=dict(t=lam["t"], T_tr=lam["T_tr"], T_rot=lam["T_rot"]), steady_ours=s_ours,
+                          steady_uniform=s_uni, steady_lammps=s_lam, lammps_version=lam["lammps_version"])
         print(json.dumps(row), flush=True)
         if name == SCENES[0]:
             binary = lammps(lammps_config(scene, info, "binary"))
@@ -148,11 +165,16 @@ def main() -> None:
             binary["roughgas"] = engine_binary(law, info["dt"])
             print("binary", json.dumps(binary), flush=True)
 
-    cols = [("scene", "scene"), ("N", "N"), ("dt", "dt"), ("ours_psps", "roughgas p-steps/s"),
-            ("lammps_psps", "LAMMPS p-steps/s (1 thread)"), ("ratio", "ratio"),
-            ("T_ours", "T_tr roughgas"), ("T_ours_err", "+-"), ("T_lammps", "T_tr LAMMPS"), ("T_lammps_err", "+-"),
-            ("rel_diff", "rel. diff"), ("diff_sigma", "diff / sigma"), ("R_ours", "R roughgas"), ("R_lammps", "R LAMMPS")]
-    table = markdown_table(rows, cols)
+    speed = [("scene", "scene"), ("N", "N"), ("dt", "dt"), ("uniform_psps", "roughgas uniform p-steps/s"),
+             ("lammps_psps", "LAMMPS p-steps/s (1 thread)"), ("ratio_per_step", "per step: uniform / LAMMPS"),
+             ("s_per_time_lammps", "LAMMPS wall s / time unit"), ("s_per_time_uniform", "uniform wall s / time unit"),
+             ("s_per_time_windowed", "windowed wall s / time unit"), ("ratio", "per time unit: LAMMPS / windowed"),
+             ("window_fallbacks", "window redos")]
+    agree = [("scene", "scene"), ("T_ours", "T_tr windowed"), ("T_ours_err", "+-"), ("T_uniform", "T_tr uniform"),
+             ("T_uniform_err", "+-"), ("T_lammps", "T_tr LAMMPS"), ("T_lammps_err", "+-"), ("rel_diff", "windowed - LAMMPS (rel.)"),
+             ("diff_sigma", "diff / sigma"), ("R_ours", "R windowed"), ("R_uniform", "R uniform"), ("R_lammps", "R LAMMPS")]
+    table = "Speed (same invocation, same dt, contact law and driving):\n\n" + markdown_table(rows, speed)
+    table += "\nSteady state over the second half (blocking errors):\n\n" + markdown_table(rows, agree)
     table += (f"\nBinary collision in LAMMPS with the engine's k_n, gamma_n, k_t, dt: head-on r_n = "
               f"{binary['head_on']['r_n']:.5f} (target {binary['target_r_n']:.5f}); oblique sticking "
               f"(g_ct/g_n = 0.2) r_t = {binary['oblique']['r_t']:.4f} (target r_t^m {binary['target_r_t_sticking']:.4f}); "
@@ -174,7 +196,8 @@ def plot(runs: dict) -> None:
 
     fig, axes = plt.subplots(1, len(runs), figsize=(5 * len(runs), 3.8), constrained_layout=True, squeeze=False)
     for ax, (name, r) in zip(axes[0], runs.items()):
-        ax.plot(r["ours"]["t"], r["ours"]["T_tr"], "-", label="roughgas T_tr")
+        ax.plot(r["ours"]["t"], r["ours"]["T_tr"], "-", label="roughgas T_tr (windowed)")
+        ax.plot(r["uniform"]["t"], r["uniform"]["T_tr"], ":", label="roughgas T_tr (uniform)")
         ax.plot(r["lammps"]["t"], r["lammps"]["T_tr"], "--", label="LAMMPS T_tr")
         ax.plot(r["ours"]["t"], r["ours"]["T_rot"], "-", label="roughgas T_rot")
         ax.plot(r["lammps"]["t"], r["lammps"]["T_rot"], "--", label="LAMMPS T_rot")
