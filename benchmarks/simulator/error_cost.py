@@ -12,7 +12,7 @@ finest point of the grid (smallest t_n / tau, most steps per contact). t_n / tau
 in the grid: the engine stops it (overlap 5.1% of the diameter > its 5% limit at this T). Cost: wall seconds
 (after compilation) per collision and per unit of simulated time of one N = 1000 system.
 
-    .venv/bin/python benchmarks/simulator/error_cost.py      # ~10 min on 2 shared cores
+    .venv/bin/python benchmarks/simulator/error_cost.py      # ~6 min on 2 idle cores
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ DURATION = float(os.environ.get("EC_DURATION", 5.0))
 WINDOW = 0.8
 #: (t_n / tau, steps per contact); the last entry is the reference (stiffest, finest).
 GRID = [tuple(map(float, p.split(":"))) for p in os.environ.get(
-    "EC_GRID", "0.05:10,0.05:25,0.05:50,0.03:10,0.03:25,0.02:10,0.02:20,0.01:10,0.01:25").split(",")]
+    "EC_GRID", "0.05:10,0.05:25,0.05:50,0.03:10,0.03:25,0.02:10,0.02:20,0.02:100,0.01:10,0.01:25,0.01:100,0.005:25,0.003:25").split(",")]
 
 
 def base_scene():
@@ -163,8 +163,11 @@ def plot(rows) -> None:
     axes[2].set_ylabel("collision frequency / Enskog nu")
     axes[2].axhline(1, color="0.5", lw=0.8)
     axes[3].set_ylabel("wall s per collision (after compile)")
+    ratios = sorted({r["t_n_over_tau"] for r in rows})
     for ax in axes:
         ax.set_xscale("log")
+        ax.set_xticks(ratios, [f"{v:g}" for v in ratios], fontsize=8)
+        ax.xaxis.set_minor_formatter(plt.NullFormatter())
         ax.set_xlabel("t_n / tau (mean free time)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
