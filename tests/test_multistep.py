@@ -165,3 +165,39 @@ def test_run_level_windowed_equals_uniform():
     assert w.info["stepping"] == "windowed" and u.info["stepping"] == "uniform"
     assert w.info["window_peak"][0] < 100
     assert w.info["window_fallbacks"] <= 1
+
+
+def test_run_switches_to_uniform_when_windows_would_hold_most_discs(monkeypatch):
+    """With the threshold lowered below the measured need (~5% of the discs), the first chunk's
+    peak exceeds it: the run continues with uniform steps, says so, and stays exact (elastic
+    smooth gas: energy within the velocity-Verlet bound 1e-3 of test_simulate)."""
+    from roughgas.scenes import load_scene
+
+    monkeypatch.setattr(sim, "MAX_WINDOW_FRACTION", 0.01)
+    scene = load_scene("demo").replace(**{
+        "particles.N": 400, "protocol.duration": 1.0, "protocol.equilibration_time": 0.5, "protocol.sample_interval": 0.1,
+        "collision.normal_restitution": 1.0, "collision.max_tangential_restitution": -1.0,
+        "collision.friction": "inf", "driving.xi0": 0.0})
+    r = sim.run(scene)
+    assert r.info["stepping"].startswith("uniform (windows stopped")
+    assert r.info["window_capacity"] == [0, 0]
+    e = r.T_tr + 0.5 * r.T_rot + r.info["observables"]["E_elastic"]
+    assert np.max(np.abs(e / e[0] - 1.0)) < 1e-3
+    assert r.collisions[-1] > 0
+
+
+def test_window_capacity_grows_after_overflow(monkeypatch):
+    """A subsystem capacity of 8 discs (below the ~20-40 a window needs at N = 400): the
+    overflowing windows are redone uniformly, the capacity grows after the first chunk, and the
+    run equals the uniform one (same tolerance as test_run_level_windowed_equals_uniform)."""
+    from roughgas.scenes import load_scene
+
+    base = {"particles.N": 400, "protocol.duration": 1.0, "protocol.equilibration_time": 0.5,
+            "protocol.sample_interval": 0.1, "protocol.initial_temperature": 1.5}
+    monkeypatch.setattr(sim, "DEFAULT_WINDOW_FRACTION", -56 / 400)  # ceil(-56) + 64 = 8 discs
+    w = sim.run(load_scene("demo").replace(**base))
+    u = sim.run(load_scene("demo").replace(**base, **{"numerics.stepping": "uniform"}))
+    assert w.info["window_reallocations"] >= 1 and w.info["window_capacity"][0] > 8
+    assert w.info["window_fallbacks"] > 0 and w.info["stepping"] == "windowed"
+    np.testing.assert_allclose(w.T_tr, u.T_tr, rtol=1e-5)
+    np.testing.assert_array_equal(w.collisions, u.collisions)

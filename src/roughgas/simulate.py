@@ -496,15 +496,16 @@ class _Engine:
         if self.window_particles == 0:
             return
         peak = np.asarray(state.active_peak).reshape(-1, 2).max(axis=0)
-        if peak[0] > self.window_particles or peak[1] > self.window_pairs:
+        if peak[0] > MAX_WINDOW_FRACTION * self.n:
+            self.window_particles = self.window_pairs = 0
+            self.stepping = f"uniform (windows stopped: {peak[0] / self.n:.0%} of the discs needed fine steps)"
+        elif peak[0] > self.window_particles or peak[1] > self.window_pairs:
             self.window_reallocations += 1
-            if peak[0] > MAX_WINDOW_FRACTION * self.n:
-                self.window_particles = self.window_pairs = 0
-                self.stepping = f"uniform (windows stopped: {peak[0] / self.n:.0%} of the discs needed fine steps)"
-            else:
-                self.window_particles = max(self.window_particles, int(1.25 * peak[0]) + 16)
-                self.window_pairs = max(self.window_pairs, int(1.25 * peak[1]) + 16)
-            self.cfg = self.config(self.cfg.spec)
+            self.window_particles = max(self.window_particles, int(1.25 * peak[0]) + 16)
+            self.window_pairs = max(self.window_pairs, int(1.25 * peak[1]) + 16)
+        else:
+            return
+        self.cfg = self.config(self.cfg.spec)
 
     def check(self, state: ig.State, t: float):
         finite = all(bool(jnp.all(jnp.isfinite(x))) for x in (state.position, state.velocity, state.spin))
