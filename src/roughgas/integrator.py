@@ -297,7 +297,16 @@ def batched_step(cfg: Config, s: State, params: Params) -> State:
     """One step of a batch (leading axis on every leaf of ``s`` and ``params``)."""
     s = jax.vmap(lambda z, q: _drift(cfg, _half_kick(cfg, z, q.dt), q.dt))(s, params)
     need = jnp.any(jax.vmap(lambda z: _needs(cfg, z))(s))
-    # the cond carries only what a rebuild changes (copying the whole state costs ~1/3 step)
+    s = batched_rebuild_if(cfg, need, s)
+    s = jax.vmap(lambda z, q: _half_kick(cfg, _forces(cfg, q, z), q.dt))(s, params)
+    return eqx.tree_at(lambda z: z.step, s, s.step + 1)
+
+
+def batched_rebuild_if(cfg: Config, need, s: State) -> State:
+    """Rebuild every pair list of a batch when ``need`` (one ``cond`` for the batch).
+
+    The cond carries only what a rebuild changes (copying the whole state costs ~1/3 step).
+    """
     part = (s.pairs, s.xi, s.overlap, s.trial, s.overflow, s.rebuilds)
 
     def rebuild(pos, part):
@@ -307,9 +316,7 @@ def batched_step(cfg: Config, s: State, params: Params) -> State:
         return (r.pairs, r.xi, r.overlap, r.trial, r.overflow, r.rebuilds)
 
     part = jax.lax.cond(need, rebuild, lambda pos, part: part, s.position, part)
-    s = eqx.tree_at(lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.overflow, z.rebuilds), s, part)
-    s = jax.vmap(lambda z, q: _half_kick(cfg, _forces(cfg, q, z), q.dt))(s, params)
-    return eqx.tree_at(lambda z: z.step, s, s.step + 1)
+    return eqx.tree_at(lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.overflow, z.rebuilds), s, part)
 
 
 def kick(cfg: Config, s: State, params: Params, key) -> State:

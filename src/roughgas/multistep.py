@@ -88,26 +88,20 @@ def window_try(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int):
     diameter = 2.0 * cfg.radius
     p = s.pairs
     n_pairs = p.key.shape[0]
-    # one gather per pair end: [x, y, vx, vy, |w|]
-    packed = jnp.concatenate([s.position, s.velocity, jnp.abs(s.spin)[:, None]], axis=1)
-    e_i, e_j = packed[p.i], packed[p.j]
-    r = nb.minimum_image(e_j[:, 0:2] - e_i[:, 0:2], cfg.box)
-    u = e_j[:, 2:4] - e_i[:, 2:4]
+    r = nb.minimum_image(s.position[p.j] - s.position[p.i], cfg.box)
+    u = s.velocity[p.j] - s.velocity[p.i]
     approach = jnp.where(p.valid, _closest_approach(r, u, horizon), jnp.inf)
     history = (s.overlap > 0) | (s.xi != 0) | (s.trial != 0)
     seed_pair = p.valid & ((approach < diameter) | history)
     forced = jnp.any(s.force != 0, axis=-1) | (s.torque != 0)
-    contact_speed = jnp.sqrt(jnp.sum(u * u, axis=-1)) + cfg.radius * (e_i[:, 4] + e_j[:, 4])
-    # b_i (velocity-change bound) of seeds; -1 marks a disc that is no seed
-    b_pair = jnp.where(seed_pair, contact_speed, -1.0)
-    b = jnp.full((n,), -1.0, r.dtype).at[p.i].max(b_pair, indices_are_sorted=True).at[p.j].max(b_pair)
+    contact_speed = jnp.sqrt(jnp.sum(u * u, axis=-1)) + cfg.radius * (jnp.abs(s.spin[p.i]) + jnp.abs(s.spin[p.j]))
+    b_pair = jnp.where(seed_pair, contact_speed, 0.0)
+    b = jnp.zeros((n,), r.dtype).at[p.i].max(b_pair, indices_are_sorted=True).at[p.j].max(b_pair)
     # a disc pushed by a force from the last step: its own contact speed is not known here
     b = jnp.where(forced, jnp.maximum(b, 2.0 * _speed_bound(cfg, s)), b)
-    seed = b >= 0.0
-    b = jnp.maximum(b, 0.0)
     halo = p.valid & (approach < diameter + (b[p.i] + b[p.j]) * horizon)
-    flag = halo.astype(jnp.int32)
-    active = (jnp.zeros((n,), jnp.int32).at[p.i].max(flag, indices_are_sorted=True).at[p.j].max(flag) > 0) | seed
+    flag = (seed_pair | halo).astype(jnp.int32)
+    active = (jnp.zeros((n,), jnp.int32).at[p.i].max(flag, indices_are_sorted=True).at[p.j].max(flag) > 0) | forced
     n_active = jnp.sum(active, dtype=jnp.int32)
     act_idx = nb.compact_indices(active, a_cap)  # ascending, padded with n
     slot = jnp.full((n,), a_cap, jnp.int32).at[act_idx].set(jnp.arange(a_cap, dtype=jnp.int32), mode="drop")
