@@ -34,7 +34,8 @@ benchmarks/simulator/ measures error against cost and is what justifies these ch
   (benchmarks/simulator). The subsystem holds 0.06 N + 64 discs and as many pairs, grown
   after a chunk whose windows overflowed; if more than half the discs need fine steps the run
   continues uniformly (info["stepping"] says so). "uniform": every disc every step.
-- skin 0.3 d; neighbour capacity 1.5 x the pairs found (at least an estimate from the
+- skin 0.45 d with windowed stepping (N = 11025: 76 instead of 119 rebuilds per 11400 steps,
+  +10% speed; 0.6 d is slower again), 0.3 d with uniform stepping; neighbour capacity 1.5 x the pairs found (at least an estimate from the
   density), grown by 1.5 on overflow (the chunk is then repeated); the buffer of active
   (touching) pairs that get the full contact law each step holds 0.04 N + 64 pairs (about
   4x the contacts at the default t_n), doubled on overflow; chunk_time duration / 20 (at
@@ -84,7 +85,8 @@ DEFAULT_STEPS_PER_CONTACT = 20.0
 DEFAULT_CONTACT_FRACTION = 0.02  # t_n in mean free times
 DEFAULT_OVERLAP_SCALE = 0.01  # t_n sqrt(T/m) / d
 DEFAULT_KICK_FRACTION = 0.02  # kick interval in mean free times
-DEFAULT_SKIN = 0.3  # diameters
+DEFAULT_SKIN = 0.3  # diameters (uniform stepping)
+DEFAULT_SKIN_WINDOWED = 0.45  # diameters: rebuilds cost more than a window's O(P) pass there
 DEFAULT_CHUNKS = 20
 DEFAULT_ACTIVE_FRACTION = 0.04  # active-pair buffer per particle
 DEFAULT_WINDOW_FRACTION = 0.06  # fine-step subsystem of a window, discs (and pairs) per particle
@@ -197,7 +199,8 @@ def prepare(scenes) -> Plan:
     spch = max(1, int(round(chunk_time / pr.sample_interval)))
     ck = num.checkpoint_interval
     ck_every = max(1, int(round(ck / (spch * pr.sample_interval)))) if ck is not None else 1
-    skin = (num.skin if num.skin is not None else DEFAULT_SKIN) * p.diameter
+    default_skin = DEFAULT_SKIN_WINDOWED if num.stepping == "windowed" else DEFAULT_SKIN
+    skin = (num.skin if num.skin is not None else default_skin) * p.diameter
     box = p.box_length
     n_density = p.N / box**2
     side = math.sqrt(16.0 / n_density)  # ~16 particles per coarse-graining cell
