@@ -56,9 +56,9 @@ def _speed_bound(cfg: ig.Config, s: ig.State):
 def needs_window_rebuild(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps):
     """True when a window of n_steps may carry a disc past skin / 2 from the list's reference.
 
-    Estimate: max_i (|x_i - x_i^ref| + |v_i| T) > skin / 2, the straight-line travel (a disc
+    Estimate: max_i (|x_i - x_i^ref| + |v_i| T) > skin / 2, the straight-line travel; a disc
     that collides and then outruns it is caught by the check after the window, which redoes
-    the window; ~0.5% of windows at the default numerics).
+    the window (all checks together redid 5-7 of ~950 windows in the LAMMPS peer runs).
     """
     d = nb.minimum_image(s.position - s.pairs.reference, cfg.box)
     horizon = n_steps * params.dt
