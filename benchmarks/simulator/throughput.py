@@ -6,7 +6,9 @@
     Steps count the elastic equilibration and the driven phase (both are timed).
 (b) vmap batches of B = 8 and 64 scenes at N = 1000 (r_t^m and seed varied across the batch)
     with ``run_batch``, against running the same B scenes one after another with ``run``:
-    wall seconds (with and without compilation) and particle-steps per second.
+    wall seconds (with and without compilation) and particle-steps per second. "Batch compile
+    s" is the first call's wall time minus the second's (everything that compiles, including
+    the one-off helper jits); the compiled numbers are the second call's.
 Both for ``[numerics] stepping = "uniform"`` (every disc every step) and ``"windowed"``
 (``roughgas.multistep``: fine steps only near contacts; particle-steps count steps of dt, so
 for windows they are effective: the same dt, the same trajectory up to round-off).
@@ -64,21 +66,26 @@ def main() -> None:
                                                                "protocol.seed": k}) for k, x in enumerate(rtm)]
         t0 = time.perf_counter()
         out = simulate.run_batch(scenes)
+        first_wall = time.perf_counter() - t0
+        # compiled: a second call (the first also compiles the batch's one-off helpers --
+        # init, rebuild, observables -- which info["compile_s"] does not count)
+        t0 = time.perf_counter()
+        out = simulate.run_batch(scenes)
         batch_wall = time.perf_counter() - t0
         info = out[0].info
         steps = info["steps"] + info["equilibration_steps"]  # both phases are timed
-        batch_compile = info["compile_s"]
+        batch_compile = first_wall - batch_wall
         t0 = time.perf_counter()
         seq = [simulate.run(s) for s in scenes]
         seq_wall = time.perf_counter() - t0
         seq_compile = sum(r.info["compile_s"] for r in seq)
         work = B * BATCH_N * steps
-        row = dict(stepping=stepping, B=B, N=BATCH_N, steps=steps, batch_wall_s=batch_wall, batch_compile_s=batch_compile,
-                   batch_psps=work / max(batch_wall - batch_compile, 1e-9),
+        row = dict(stepping=stepping, B=B, N=BATCH_N, steps=steps, batch_wall_s=first_wall, batch_compile_s=batch_compile,
+                   batch_psps=work / max(batch_wall, 1e-9),
                    batch_psps_engine=info.get("particle_steps_per_s"),
                    seq_wall_s=seq_wall, seq_compile_s=seq_compile, seq_psps=work / max(seq_wall - seq_compile, 1e-9),
-                   speedup_wall=seq_wall / batch_wall,
-                   speedup_excl_compile=(seq_wall - seq_compile) / max(batch_wall - batch_compile, 1e-9))
+                   speedup_wall=seq_wall / first_wall,
+                   speedup_excl_compile=(seq_wall - seq_compile) / max(batch_wall, 1e-9))
         batches.append(row)
         print(json.dumps(row), flush=True)
 
