@@ -146,7 +146,7 @@ def plot(rows) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from roughgas.io import save_figure_atomic
+    from roughgas.plotting import save_and_close
 
     fig, axes = plt.subplots(1, 4, figsize=(18, 4), constrained_layout=True)
     for spc in sorted({r["steps_per_contact"] for r in rows}):
@@ -171,8 +171,7 @@ def plot(rows) -> None:
         ax.set_xlabel("t_n / tau (mean free time)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    save_figure_atomic(fig, HERE / "error_cost.png", dpi=100)
-    plt.close(fig)
+    save_and_close(fig, HERE / "error_cost.png", dpi=100)
 
 
 if __name__ == "__main__":

@@ -192,7 +192,7 @@ def plot(runs: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from roughgas.io import save_figure_atomic
+    from roughgas.plotting import save_and_close
 
     fig, axes = plt.subplots(1, len(runs), figsize=(5 * len(runs), 3.8), constrained_layout=True, squeeze=False)
     for ax, (name, r) in zip(axes[0], runs.items()):
@@ -206,8 +206,7 @@ def plot(runs: dict) -> None:
         ax.set_ylabel("T")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    save_figure_atomic(fig, HERE / "peer.png", dpi=110)
-    plt.close(fig)
+    save_and_close(fig, HERE / "peer.png", dpi=110)
 
 
 if __name__ == "__main__":

@@ -109,7 +109,7 @@ def plot(single, batches) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from roughgas.io import save_figure_atomic
+    from roughgas.plotting import save_and_close
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
     for st in STEPPINGS:
@@ -128,8 +128,7 @@ def plot(single, batches) -> None:
     axes[1].legend()
     for ax in axes:
         ax.grid(alpha=0.3)
-    save_figure_atomic(fig, HERE / "throughput.png", dpi=110)
-    plt.close(fig)
+    save_and_close(fig, HERE / "throughput.png", dpi=110)
 
 
 if __name__ == "__main__":
