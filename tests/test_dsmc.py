@@ -212,6 +212,12 @@ def test_result_layout_and_info(small_run):
         assert key in r.info
     assert r.info["engine"] == "dsmc" and r.info["seed"] == 0 and r.info["N"] == 500
     assert r.info["dt"] > 0 and r.info["collisions_per_s"] > 0
+    assert r.info["ignored_numerics"] == []  # demo sets no soft-sphere numerics
+
+
+def test_soft_sphere_numerics_are_reported_as_ignored():
+    r = dsmc.run(_small(**{"numerics.skin": 0.5, "numerics.stepping": "uniform", "protocol.duration": 0.5}))
+    assert r.info["ignored_numerics"] == ["skin", "stepping"]
 
 
 def test_same_seed_same_trajectory_other_seed_differs(small_run):

@@ -68,8 +68,8 @@ Scene fields used: all of [particles], [collision], [driving], [protocol]; of [n
 ``chunk_time`` (simulated time per jitted call, default 20 sample intervals),
 ``checkpoint_interval`` (default: every chunk when a checkpoint_dir is given) and ``dtype``
 (float64 default; float32 stores velocities and spins in single precision). The soft-sphere
-fields contact_time, steps_per_contact, skin and neighbor_capacity are meaningless here and
-ignored (recorded in info["ignored_numerics"]).
+fields contact_time, steps_per_contact, skin, neighbor_capacity and stepping are meaningless
+here and ignored (those set away from their defaults are recorded in info["ignored_numerics"]).
 
 Units: the scene's (diameter, mass, k_B = 1 by default); temperatures are energies per degree
 of freedom, T_tr = m <|v - V_cm|^2> / 2, T_rot = I <w^2>, I = q m (sigma/2)^2.
@@ -92,6 +92,7 @@ from ._validate import ParameterError, check_range
 from .collision import CollisionRule, collide
 from .meanfield import pair_correlation
 from .output import RunResult
+from .scenes import Numerics
 
 __all__ = ["run", "run_batch", "DSMCState", "trace_count", "CHECKPOINT_NAME", "DEFAULT_DT_FACTOR"]
 
@@ -108,7 +109,8 @@ _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _KICK_STREAM = np.uint64(0x3C6EF372FE94F82B)
-_IGNORED_NUMERICS = ("contact_time", "steps_per_contact", "skin", "neighbor_capacity")
+_DEFAULT_NUMERICS = Numerics()
+_IGNORED_NUMERICS = ("contact_time", "steps_per_contact", "skin", "neighbor_capacity", "stepping")
 
 
 def _mix(z):
@@ -699,7 +701,7 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
             "candidates_per_step": n_cand,
             "kick_sawtooth": kick_sawtooth,
             "batch_size": B,
-            "ignored_numerics": [k for k in _IGNORED_NUMERICS if getattr(scene.numerics, k) is not None],
+            "ignored_numerics": [k for k in _IGNORED_NUMERICS if getattr(scene.numerics, k) != getattr(_DEFAULT_NUMERICS, k)],
             "dtype": scene.numerics.dtype,
             "sampling": "T_tr at the mid-point of the last kick's saw-tooth (see roughgas.dsmc)",
             "resumed": bool(resume and chunk_done > 0),
