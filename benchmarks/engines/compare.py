@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -29,6 +27,9 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+from _machine import machine  # noqa: E402
+
 RESULTS = HERE / "results"
 
 FIG1 = [f"paper-fig1-rtm{x}" for x in ("-1", "-0.5", "0", "0.4", "0.7", "1")]
@@ -41,23 +42,6 @@ CLOSURES = ("constant", "paper", "coulomb")
 STEADY_FROM = 10.0
 DSMC_N, DSMC_DURATION, DSMC_SEEDS = 11025, 100.0, 2
 SOFT_N, SOFT_DURATION = 256, 30.0
-
-
-def machine() -> dict:
-    import jax
-
-    import roughgas
-
-    cpu = platform.processor()
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "loadavg": os.getloadavg(), "python": platform.python_version(),
-            "jax": jax.__version__, "roughgas": roughgas.__version__}
 
 
 def _save(stage: str, data: dict) -> None:

@@ -3,42 +3,15 @@
 from __future__ import annotations
 
 import json
-import os
-import platform
-import subprocess
+import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
 
+from _machine import machine  # noqa: E402  (re-exported for the scripts here)
 
-def machine() -> dict:
-    """CPU model, core count, load average, Python / JAX / roughgas versions."""
-    import jax
-
-    import roughgas
-
-    cpu = platform.processor()
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "loadavg_at_start": os.getloadavg(),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "jax_backend": jax.default_backend(),
-        "roughgas": roughgas.__version__,
-        "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                                 cwd=HERE).stdout.strip(),
-        # files of src/ that differ from that commit when the benchmark started (shared checkout)
-        "src_uncommitted": subprocess.run(["git", "status", "--porcelain", "--", "src"], capture_output=True,
-                                          text=True, cwd=HERE).stdout.split("\n")[:-1],
-    }
+__all__ = ["HERE", "machine", "markdown_table", "save"]
 
 
 def markdown_table(rows: list[dict], columns: list[tuple[str, str]]) -> str:
