@@ -94,13 +94,16 @@ from .meanfield import pair_correlation
 from .output import RunResult
 from .scenes import Numerics
 
-__all__ = ["run", "run_batch", "DSMCState", "trace_count", "CHECKPOINT_NAME", "DEFAULT_DT_FACTOR"]
+__all__ = ["run", "run_batch", "DSMCState", "trace_count", "CHECKPOINT_NAME", "DEFAULT_DT_FACTOR", "METHODS"]
 
 #: fraction of the M / 2 A-B pairs drawn as NTC candidates per step (see the module docstring).
 DEFAULT_DT_FACTOR = 0.05
 
 #: relative height of the driving saw-tooth: kicks come every span with m xi0^2 span = this x T_tr.
 KICK_SAWTOOTH = 0.1
+
+#: the two implementations: "sequential" (default, roughgas.dsmc_sequential) and "ntc" (this module's JAX engine).
+METHODS = ("sequential", "ntc")
 
 #: file name of the checkpoint written into ``checkpoint_dir``.
 CHECKPOINT_NAME = "dsmc_checkpoint.npz"
@@ -454,6 +457,34 @@ def _advance_single(state: DSMCState, consts: _Consts, deltas, n_cand: int):
     return jax.tree_util.tree_map(lambda a: a[0], state), {k: x[0] for k, x in out.items()}
 
 
+def _numpy_state(state: DSMCState) -> DSMCState:
+    """The batched state as writable NumPy arrays (the sequential kernel updates v, w in place)."""
+    return DSMCState(np.array(state.v), np.array(state.w), np.array(state.step, np.uint64),
+                     np.array(state.collisions, np.int64), np.array(state.last_dt, np.float64), None)
+
+
+def _advance_sequential(state: DSMCState, consts: _Consts, deltas, n_cand: int = 0):
+    """``_advance`` with the sequential kernel (``roughgas.dsmc_sequential``) for a batch.
+
+    Same state, constants and samples as the NTC chunk (``steps``: candidates per interval).
+    A numba compilation (first call in a process without the on-disk cache) counts in ``trace_count``.
+    """
+    from . import dsmc_sequential
+
+    r = consts.rule
+    cd = {"base": consts.base, "r_n": r.normal_restitution, "rtm": r.max_tangential_restitution, "mu": r.friction,
+          "q": r.inertia_factor, "xi0": consts.xi0, "rate": consts.rate, "kick_sawtooth": consts.kick_sawtooth,
+          "radius": consts.radius, "mass": consts.mass}
+    cd = {k: np.atleast_1d(np.asarray(x)) for k, x in cd.items()}
+    compiled = dsmc_sequential.compiled_signatures()
+    v, w = state.v, state.w
+    step, coll, last, out = dsmc_sequential.advance(v, w, np.asarray(state.step, np.uint64),
+                                                    np.asarray(state.collisions, np.int64),
+                                                    np.asarray(state.last_dt, np.float64), cd, np.asarray(deltas, np.float64))
+    _TRACES["advance"] += dsmc_sequential.compiled_signatures() - compiled
+    return DSMCState(v, w, step, coll, last, None), out
+
+
 def _compiler_options() -> dict:
     """XLA options for the chunk functions: no YNNPACK fusions on the CPU backend.
 
@@ -509,8 +540,11 @@ def _dtype(scene):
     return jnp.float32 if scene.numerics.dtype == "float32" else jnp.float64
 
 
-def _initial_state(scene) -> DSMCState:
-    """Gaussian velocities at T0 (zero mean, rescaled to T0 exactly), Gaussian spins at T_rot0."""
+def _initial_state(scene, ghost: bool = True) -> DSMCState:
+    """Gaussian velocities at T0 (zero mean, rescaled to T0 exactly), Gaussian spins at T_rot0.
+
+    ``ghost``: append the NTC engine's inert ghost particle when N is odd.
+    """
     p, pr = scene.particles, scene.protocol
     N = p.N
     rng = np.random.default_rng(np.random.SeedSequence([pr.seed, 0x44534D43]))
@@ -523,11 +557,12 @@ def _initial_state(scene) -> DSMCState:
         w *= math.sqrt(pr.initial_spin_temperature / (inertia * np.mean(w * w)))
     else:
         w[:] = 0.0
-    ghost = None
-    if N % 2:  # append the inert ghost at rest
+    if N % 2 and ghost:  # append the inert ghost at rest
         v = np.concatenate([v, np.zeros((1, 2))])
         w = np.concatenate([w, np.zeros(1)])
         ghost = jnp.asarray(N, jnp.int32)
+    else:
+        ghost = None
     dt = _dtype(scene)
     return DSMCState(jnp.asarray(v, dt), jnp.asarray(w, dt), jnp.asarray(0, jnp.uint64),
                      jnp.asarray(0, jnp.int64), jnp.asarray(0.0, jnp.float64), ghost)
@@ -575,20 +610,27 @@ def _save_checkpoint(path: Path, payload: dict) -> None:
 
 
 def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, resume: bool = False,
-              dt_factor: float = DEFAULT_DT_FACTOR, kick_sawtooth: float = None) -> list[RunResult]:
-    """Run several scenes with the same N (and number of samples) as one vmapped computation.
+              method: str = "sequential", dt_factor: float = None, kick_sawtooth: float = None) -> list[RunResult]:
+    """Run several scenes with the same N (and number of samples) as one batch.
 
     Returns one ``RunResult`` per scene (see ``run``). Scenes may differ in every physical
-    and protocol value; each keeps its own seed and random stream.
+    and protocol value; each keeps its own seed and random stream. ``method="sequential"``
+    runs the scenes in parallel threads (one per core), ``"ntc"`` as one vmapped computation.
     """
     scenes = list(scenes)
     _check_batch(scenes)
+    if method not in METHODS:
+        raise ParameterError(f"method = {method!r}; allowed: {', '.join(METHODS)}")
+    seq = method == "sequential"
+    if seq and dt_factor is not None:
+        raise ParameterError("dt_factor applies to method='ntc' only (the sequential method has no time step)")
+    dt_factor = DEFAULT_DT_FACTOR if dt_factor is None else dt_factor
     check_range("dt_factor", dt_factor, 0.0, 1.0, low_open=True)
     kick_sawtooth = KICK_SAWTOOTH if kick_sawtooth is None else kick_sawtooth
     check_range("kick_sawtooth", kick_sawtooth, 0.0, 1.0, low_open=True)
     B = len(scenes)
-    batched = B > 1
-    advance = _advance_batch_jit if batched else _advance_jit
+    batched = B > 1 or seq  # the sequential kernel always takes a leading batch axis
+    advance = _advance_sequential if seq else (_advance_batch_jit if B > 1 else _advance_jit)
     N = scenes[0].particles.N
     t_samples = [_schedule(s)[0] for s in scenes]
     S1 = len(t_samples[0])
@@ -603,7 +645,9 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
     # each collision: detailed balance), so it runs at the majorant limit
     consts_eq = prep(_stack([_consts(s, equilibrate=True, kick_sawtooth=kick_sawtooth) for s in scenes]))
     consts_run = prep(_stack([_consts(s, equilibrate=False, kick_sawtooth=kick_sawtooth) for s in scenes]))
-    state = prep(_stack([_initial_state(s) for s in scenes]))
+    state = prep(_stack([_initial_state(s, ghost=not seq) for s in scenes]))
+    if seq:
+        state = _numpy_state(state)
     n_cand = _n_candidates(N + N % 2, dt_factor)
 
     # intervals: equilibration (padded with zeros), then the driven sample intervals
@@ -625,11 +669,16 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
         data = np.load(ckpt)
         if int(data["N"]) != N or int(data["B"]) != B or not np.array_equal(data["seeds"], [s.protocol.seed for s in scenes]):
             raise ParameterError(f"checkpoint {ckpt} belongs to a different run (N, batch or seeds differ)")
+        saved_method = str(data["method"]) if "method" in data else "ntc"
+        if saved_method != method:
+            raise ParameterError(f"checkpoint {ckpt} was written by method={saved_method!r}, not {method!r}")
         dt = _dtype(scenes[0])
         state = DSMCState(jnp.asarray(data["v"], dt), jnp.asarray(data["w"], dt), jnp.asarray(data["step"], jnp.uint64),
                           jnp.asarray(data["collisions"], jnp.int64), jnp.asarray(data["last_dt"], jnp.float64),
-                          jnp.asarray(data["ghost"], jnp.int32) if N % 2 else None)
+                          jnp.asarray(data["ghost"], jnp.int32) if N % 2 and not seq else None)
         state = state if batched else jax.tree_util.tree_map(lambda a: a[0], state)
+        if seq:
+            state = _numpy_state(state)
         for k in samples:
             samples[k] = np.array(data[f"sample_{k}"])
         chunk_done = int(data["chunk_done"])
@@ -644,7 +693,8 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
         if driven and chunk == n_eq_chunks:
             # t = 0: record the initial sample, reset the collision counter
             state = state._replace(collisions=jnp.zeros_like(state.collisions), last_dt=jnp.zeros_like(state.last_dt))
-            T_tr0, T_rot0, _ = (jax.vmap(_temperatures) if batched else _temperatures)(state, consts_run)
+            T_tr0, T_rot0, _ = (jax.vmap(_temperatures) if batched else _temperatures)(
+                jax.tree_util.tree_map(jnp.asarray, state), consts_run)
             samples["T_tr"][:, 0] = np.atleast_1d(np.asarray(T_tr0))
             samples["T_rot"][:, 0] = np.atleast_1d(np.asarray(T_rot0))
         c = chunk - n_eq_chunks
@@ -656,7 +706,7 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
         state, out = advance(state, consts, jnp.asarray(deltas if batched else deltas[0]), n_cand)
         jax.block_until_ready(out)
         elapsed = time.perf_counter() - t0
-        if trace_count() > before:
+        if trace_count() > before:  # (the sequential kernel counts its numba compilations here too)
             compile_s += elapsed  # includes running this chunk once; see info["compile_s"] doc
         elif driven:
             run_wall += elapsed
@@ -673,7 +723,7 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
             last_ckpt_t = t_sim
             st = jax.tree_util.tree_map(lambda a: np.asarray(a) if batched else np.asarray(a)[None], state)
             _save_checkpoint(ckpt, dict(
-                N=N, B=B, seeds=np.array([s.protocol.seed for s in scenes]), chunk_done=chunk + 1,
+                N=N, B=B, seeds=np.array([s.protocol.seed for s in scenes]), chunk_done=chunk + 1, method=method,
                 v=st.v, w=st.w, step=st.step, collisions=st.collisions, last_dt=st.last_dt,
                 ghost=st.ghost if st.ghost is not None else np.zeros(B, np.int32),
                 **{f"sample_{k}": x for k, x in samples.items()}))
@@ -694,11 +744,14 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
             "wall_s": wall,
             "compile_s": compile_s,
             "collisions_per_s": collisions_per_s,
+            "method": method,
             "dt": float(duration_i / steps_i) if steps_i else float("nan"),
             "steps": int(steps_i),
-            "time_step": "adaptive NTC: dt = 2 n_c q / (N 2 n sigma chi G), G = 2 max|v| tracked (mean dt reported as 'dt')",
-            "dt_factor": dt_factor,
-            "candidates_per_step": n_cand,
+            "time_step": ("none: one candidate pair at a time, dt_c = 2 / (N 2 n sigma chi G), G = 2 max|v| tracked "
+                          "('steps' counts candidates, 'dt' their mean spacing)") if seq else
+                         "adaptive NTC: dt = 2 n_c q / (N 2 n sigma chi G), G = 2 max|v| tracked (mean dt reported as 'dt')",
+            "dt_factor": None if seq else dt_factor,
+            "candidates_per_step": 1 if seq else n_cand,
             "kick_sawtooth": kick_sawtooth,
             "batch_size": B,
             "ignored_numerics": [k for k in _IGNORED_NUMERICS if getattr(scene.numerics, k) != getattr(_DEFAULT_NUMERICS, k)],
@@ -713,8 +766,8 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
     return results
 
 
-def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = False,
-        dt_factor: float = DEFAULT_DT_FACTOR, kick_sawtooth: float = None) -> RunResult:
+def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = False, method: str = "sequential",
+        dt_factor: float = None, kick_sawtooth: float = None) -> RunResult:
     """Simulate one scene with DSMC; returns a ``roughgas.output.RunResult``.
 
     Samples t = 0, sample_interval, ... duration [time] (t = 0 when driving starts): T_tr, T_rot
@@ -722,10 +775,13 @@ def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = Fa
     (wall time of the chunks that compiled, including running them), collisions_per_s (over
     chunks that did not compile), dt (mean time step) and steps, ignored_numerics, dtype.
     With ``checkpoint_dir`` a checkpoint is written there (atomically); ``resume=True``
-    continues from it on the identical trajectory. ``dt_factor`` in (0, 1]: the fraction of the
-    N / 2 pairs drawn as candidates per step (dt is proportional to it); ``kick_sawtooth`` in
-    (0, 1]: the driving saw-tooth's relative height (default ``KICK_SAWTOOTH``). Both are
-    convergence knobs (smaller is more accurate and slower).
+    continues from it on the identical trajectory. ``method``: ``"sequential"`` (default; one
+    candidate pair at a time, no time step, ``roughgas.dsmc_sequential``) or ``"ntc"`` (the
+    vectorised JAX engine of this module: jit/vmap-able, O(dt_factor) time-step error).
+    ``dt_factor`` in (0, 1], ntc only: the fraction of the N / 2 pairs drawn as candidates per
+    step (dt is proportional to it; default ``DEFAULT_DT_FACTOR``); ``kick_sawtooth`` in (0, 1]:
+    the driving saw-tooth's relative height (default ``KICK_SAWTOOTH``). Both are convergence
+    knobs (smaller is more accurate and slower).
     """
-    return run_batch([scene], progress=progress, checkpoint_dir=checkpoint_dir, resume=resume, dt_factor=dt_factor,
-                     kick_sawtooth=kick_sawtooth)[0]
+    return run_batch([scene], progress=progress, checkpoint_dir=checkpoint_dir, resume=resume, method=method,
+                     dt_factor=dt_factor, kick_sawtooth=kick_sawtooth)[0]
