@@ -4,11 +4,11 @@ References are independent of the engine: the Enskog frequency nu (closed form),
 conservation of elastic smooth collisions, the driving's energy input m xi0^2 (1 - 1/N), the
 MF closed-form steady state at mu = inf (constant r_t is exact there up to non-Gaussian
 corrections), and for finite mu the two closures compared with each other against DSMC.
-Sizes are reduced for CI (N = 2000); ROUGHGAS_FULL=1 runs N = 11025 for longer.
+The steady-state tests run at full size (N = 11025, 200 time units): the sequential kernel
+makes that ~10 s; the elastic and API checks use small N.
 """
 
 import math
-import os
 
 import jax
 import jax.numpy as jnp
@@ -21,9 +21,7 @@ from roughgas.meanfield import collision_frequency, steady_state
 from roughgas.output import driven_meanfield_params, measured_steady_state
 from roughgas.scenes import load_scene
 
-FULL = os.environ.get("ROUGHGAS_FULL") == "1"  # as in conftest.py
 
-N_SMALL = 2000
 N_ODD = 2001
 FINITE_MU = [f"paper-fig2-rtm{x}" for x in ("-0.5", "0", "0.4", "0.7", "1")] + \
     [f"paper-fig3-mu{x}" for x in ("0.1", "0.2", "1")] + [f"paper-fig3-rn{x}" for x in ("0.5", "0.7", "0.8", "0.9")]
@@ -38,23 +36,24 @@ def _elastic(N, phi, xi0, seed):
         "protocol.duration": 20.0, "protocol.equilibration_time": 1.0, "protocol.seed": seed})
 
 
-@pytest.fixture(scope="module")
-def elastic_runs():
-    """Elastic smooth gases: at rest-frame equilibrium (phi = 0.34, 0.05) and driven (phi = 0.34).
+@pytest.fixture(scope="module", params=dsmc.METHODS)
+def elastic_runs(request):
+    """Elastic smooth gases: at rest-frame equilibrium (phi = 0.34, 0.05) and driven (phi = 0.34),
+    with each method (sequential and NTC).
 
-    N is odd, so the ghost-particle path (one particle sits out each step, the others are
-    tested more often to compensate) is the one checked against nu.
+    N is odd, so for NTC the ghost-particle path (one particle sits out each step, the others
+    are tested more often to compensate) is the one checked against nu.
     """
     scenes = [_elastic(N_ODD, 0.34, 0.0, 1), _elastic(N_ODD, 0.05, 0.0, 2), _elastic(N_ODD, 0.34, 1.0, 3)]
     before = dsmc.trace_count()
-    results = dsmc.run_batch(scenes, kick_sawtooth=SAWTOOTH)
-    return scenes, results, dsmc.trace_count() - before
+    results = dsmc.run_batch(scenes, kick_sawtooth=SAWTOOTH, method=request.param)
+    return scenes, results, dsmc.trace_count() - before, request.param
 
 
 @pytest.fixture(scope="module")
 def paper_runs():
     """All paper parameter sets (mu finite and infinite) in one vmapped batch."""
-    N, duration = (11025, 200.0) if FULL else (N_SMALL, 50.0)
+    N, duration = 11025, 200.0  # the full size: ~8 s with the sequential kernel on 2 cores
     names = FINITE_MU + INFINITE_MU
     scenes = [load_scene(n).replace(**{"particles.N": N, "protocol.duration": duration,
                                        "protocol.equilibration_time": 2.0, "protocol.seed": 10 + i})
@@ -72,7 +71,7 @@ def test_collision_frequency_is_enskog_nu(elastic_runs):
     # An elastic smooth gas stays Maxwellian at T = 1, so each particle collides at
     # nu = 2 n sigma chi sqrt(pi T / m); the count is a sum of Bernoulli trials, relative
     # standard deviation ~ 1/sqrt(count) (0.3% at phi = 0.34, 1% at 0.05): 4 sigma.
-    scenes, results, _ = elastic_runs
+    scenes, results, _, _ = elastic_runs
     for sc, r in zip(scenes[:2], results[:2]):
         nu = float(collision_frequency(sc.meanfield_params, 1.0))
         expected = sc.particles.N * nu * r.t[-1] / 2.0  # two particles per collision
@@ -80,7 +79,7 @@ def test_collision_frequency_is_enskog_nu(elastic_runs):
 
 
 def test_elastic_smooth_collisions_conserve_energy(elastic_runs):
-    _, results, _ = elastic_runs
+    _, results, _, _ = elastic_runs
     for r in results[:2]:
         np.testing.assert_allclose(r.T_tr, 1.0, rtol=1e-12)
         np.testing.assert_array_equal(r.T_rot, 0.0)
@@ -93,7 +92,7 @@ def test_driving_energy_input(elastic_runs):
     # every sample within 4.5 standard deviations (201 strongly correlated samples). A sample is
     # the mean over the last kick span s (the saw-tooth mid-point), so it lags the kicks' work
     # by (1 - 1/N) s / 2 <= SAWTOOTH T / 2 (s = SAWTOOTH T_tr / (m xi0^2), or the shorter tile).
-    scenes, results, _ = elastic_runs
+    scenes, results, _, _ = elastic_runs
     r = results[2]
     N = scenes[2].particles.N
     expected = 1.0 + (1.0 - 1.0 / N) * r.t
@@ -108,11 +107,12 @@ def test_one_compilation_for_all_chunks(elastic_runs):
     # 20 time units at chunks of 2 time units, plus the equilibration chunk: one trace at most
     # (zero if another test already compiled this shape), and a second batch with other values
     # (but the same shape) does not trace again.
-    _, _, traces = elastic_runs
+    # (for the sequential method: numba compilations, one per dtype at most)
+    _, _, traces, method = elastic_runs
     assert traces <= 1
     before = dsmc.trace_count()
     dsmc.run_batch([_elastic(N_ODD, 0.2, 0.5, 7), _elastic(N_ODD, 0.3, 0.0, 8), _elastic(N_ODD, 0.1, 2.0, 9)],
-                   kick_sawtooth=0.2)
+                   kick_sawtooth=0.2, method=method)
     assert dsmc.trace_count() == before
 
 
@@ -235,7 +235,9 @@ def test_batch_equals_single_runs(small_run):
     assert b.info["seed"] == 5 and not np.allclose(b.T_tr[1:], a.T_tr[1:])
 
 
-def test_resume_continues_the_identical_trajectory(small_run, tmp_path, monkeypatch):
+@pytest.mark.parametrize("method", dsmc.METHODS)
+def test_resume_continues_the_identical_trajectory(small_run, method, tmp_path, monkeypatch):
+    reference = small_run if method == "sequential" else dsmc.run(_small(), method=method)
     saved = []
     original = dsmc._save_checkpoint
 
@@ -247,19 +249,26 @@ def test_resume_continues_the_identical_trajectory(small_run, tmp_path, monkeypa
 
     monkeypatch.setattr(dsmc, "_save_checkpoint", crash_after_third)
     with pytest.raises(KeyboardInterrupt):
-        dsmc.run(_small(), checkpoint_dir=tmp_path)
+        dsmc.run(_small(), checkpoint_dir=tmp_path, method=method)
     monkeypatch.setattr(dsmc, "_save_checkpoint", original)
-    resumed = dsmc.run(_small(), checkpoint_dir=tmp_path, resume=True)
+    other = "ntc" if method == "sequential" else "sequential"
+    with pytest.raises(ParameterError, match="method"):  # a checkpoint continues only its own method
+        dsmc.run(_small(), checkpoint_dir=tmp_path, resume=True, method=other)
+    resumed = dsmc.run(_small(), checkpoint_dir=tmp_path, resume=True, method=method)
     assert resumed.info["resumed"]
-    np.testing.assert_array_equal(resumed.T_tr, small_run.T_tr)
-    np.testing.assert_array_equal(resumed.collisions, small_run.collisions)
+    np.testing.assert_array_equal(resumed.T_tr, reference.T_tr)
+    np.testing.assert_array_equal(resumed.collisions, reference.collisions)
 
 
 def test_bad_input_raises_parameter_error():
     with pytest.raises(ParameterError, match="same \\[particles\\] N"):
         dsmc.run_batch([_small(), _small(**{"particles.N": 600})])
     with pytest.raises(ParameterError, match="dt_factor"):
-        dsmc.run(_small(), dt_factor=1.5)
+        dsmc.run(_small(), dt_factor=1.5, method="ntc")
+    with pytest.raises(ParameterError, match="dt_factor applies to method='ntc'"):
+        dsmc.run(_small(), dt_factor=0.05)  # the sequential method has no time step
+    with pytest.raises(ParameterError, match="method = 'exact'; allowed: sequential, ntc"):
+        dsmc.run(_small(), method="exact")
     with pytest.raises(ParameterError, match="kick_sawtooth"):
         dsmc.run(_small(), kick_sawtooth=0.0)
     with pytest.raises(ParameterError, match="at least one"):
@@ -280,10 +289,10 @@ def test_kick_sawtooth_does_not_shift_the_steady_state():
     # move at O(h^2) in the saw-tooth height h (cooling ~ T^{3/2} is smooth): at h = 0.2 (one
     # kick per sample interval here, 13% high) and h = 0.01 the steady T_tr and R must agree
     # within 4 combined standard errors of the seed means plus 0.2% (h^2/48 ~ 1e-3 at most).
-    # fig3-rn0.5 is the most dissipative set (largest kick per collision). Resolution at CI size:
-    # ~0.8% in T_tr (a first version with unequal kick spans was 1.3-1.6% off); the benchmark
-    # (benchmarks/engines/throughput.md) resolves 0.05%.
-    N, seeds = (11025, 4) if FULL else (N_SMALL, 8)
+    # fig3-rn0.5 is the most dissipative set (largest kick per collision). (At N = 2000 x 8 seeds
+    # the resolution was ~0.8% in T_tr; a first version with unequal kick spans was 1.3-1.6%
+    # off; the benchmark, benchmarks/engines/throughput.md, resolves 0.05%.)
+    N, seeds = 11025, 4  # the full size (~4 s)
     scenes = [load_scene("paper-fig3-rn0.5").replace(**{"particles.N": N, "protocol.duration": 60.0,
                                                         "protocol.equilibration_time": 2.0, "protocol.seed": 40 + i})
               for i in range(seeds)]

@@ -8,6 +8,7 @@ Modules (one concept each):
     integrator  the functional core of the soft-sphere engine (make_stepper -> init, step)
     simulate    soft-sphere runs of a scene: protocol, chunks, checkpoints, batches
     dsmc        direct simulation Monte Carlo of the homogeneous Enskog-Boltzmann equation
+    dsmc_sequential  its compiled one-pair-at-a-time kernel (numba), the default method
     scenes      scene files (TOML) and the packaged paper scenes
     output      run results and run directories (CSV, meta.json, plot)
     fit         fitting MF parameters to temperature curves (optax), uncertainties, identifiability

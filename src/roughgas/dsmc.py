@@ -3,8 +3,23 @@ r"""Direct simulation Monte Carlo (DSMC) of the homogeneous, driven Enskog-Boltz
 The engine keeps only the N velocities v_i (2D) and spins w_i; there are no positions. It
 simulates the Markov process whose mean-field limit is the homogeneous Enskog-Boltzmann
 equation with the three-parameter collision rule (``roughgas.collision.collide``) and the
-momentum-conserving Gaussian driving, so it is exact (up to the O(dt) time-step error, the
-O(h^2) saw-tooth error, O(1/N) and statistical errors) for the homogeneous, molecularly chaotic state the MF theory assumes.
+momentum-conserving Gaussian driving, so it is exact (up to the O(h^2) saw-tooth error of the
+kicks, O(1/N) and statistical errors, and for the NTC method an O(dt) time-step error) for the
+homogeneous, molecularly chaotic state the MF theory assumes.
+
+Two methods simulate this process (``run(..., method=...)``):
+
+* ``"sequential"`` (default): one candidate pair at a time in a compiled scalar loop
+  (``roughgas.dsmc_sequential``, numba): the uniformised Markov process itself, with no time
+  step; ~1e7 collisions/s for one N = 11025 scene on this project's 2-core CPU; batches run
+  their scenes in parallel threads.
+* ``"ntc"``: this module's JAX engine, described below: disjoint blocks of candidate pairs per
+  step, vectorised, jit/vmap-able (a batch is one vmapped computation), with an O(dt_factor)
+  time-step error; ~3.4e6 collisions/s for the same scene.
+
+Both share the scene handling, the driving, the sampling, the outputs and the checkpoints of
+``run`` and ``run_batch``; their trajectories differ (other random streams), their statistics
+agree (tests/test_dsmc_sequential.py).
 
 Collision rate. A pair (i, j) with relative velocity g collides with normal n at the rate
 
@@ -15,7 +30,7 @@ sqrt(pi T_tr / m) for Maxwellian velocities (n = N / L^2 = 4 phi / (pi sigma^2),
 Verlet-Levesque contact value). Given a collision, the impact parameter b = sin(angle(n, g))
 is uniform on (-1, 1).
 
-Step (Bird's no-time-counter scheme with an exact, tracked majorant):
+NTC step (Bird's no-time-counter scheme with an exact, tracked majorant):
   1. Pairing: the particles are split into halves A, B (M / 2 each); a step draws a block of
      n_c = round(dt_factor M / 2) candidate pairs: particles sa + j of A and sb + j of B
      (indices mod M / 2, j < n_c, sa and sb uniform), so the candidates are disjoint and each
@@ -59,7 +74,8 @@ initial_spin_temperature; equilibrate for equilibration_time with r_n = 1, r_t^m
 driving; at t = 0 switch the scene's collision rule and driving on; sample every
 sample_interval up to duration.
 
-Random numbers: counter-based SplitMix64 streams, u_k = mix(base + k * 0x9E3779B97F4A7C15)
+Random numbers (NTC; the sequential kernel's stream is described there): counter-based
+SplitMix64 streams, u_k = mix(base + k * 0x9E3779B97F4A7C15)
 with base = mix(seed) (collision steps; kicks and re-mixes use base xor a constant) and
 k = (step, slot), so a run is a pure function of (scene, seed), a
 resumed run continues the identical trajectory, and vmapped scenes draw independent streams.
@@ -463,6 +479,15 @@ def _numpy_state(state: DSMCState) -> DSMCState:
                      np.array(state.collisions, np.int64), np.array(state.last_dt, np.float64), None)
 
 
+def _sequential_consts(consts: _Consts) -> dict:
+    """The constants as the sequential kernel takes them: a dict of (B,) NumPy arrays."""
+    r = consts.rule
+    cd = {"base": consts.base, "r_n": r.normal_restitution, "rtm": r.max_tangential_restitution, "mu": r.friction,
+          "q": r.inertia_factor, "xi0": consts.xi0, "rate": consts.rate, "kick_sawtooth": consts.kick_sawtooth,
+          "radius": consts.radius, "mass": consts.mass}
+    return {k: np.atleast_1d(np.asarray(x)) for k, x in cd.items()}
+
+
 def _advance_sequential(state: DSMCState, consts: _Consts, deltas, n_cand: int = 0):
     """``_advance`` with the sequential kernel (``roughgas.dsmc_sequential``) for a batch.
 
@@ -471,11 +496,7 @@ def _advance_sequential(state: DSMCState, consts: _Consts, deltas, n_cand: int =
     """
     from . import dsmc_sequential
 
-    r = consts.rule
-    cd = {"base": consts.base, "r_n": r.normal_restitution, "rtm": r.max_tangential_restitution, "mu": r.friction,
-          "q": r.inertia_factor, "xi0": consts.xi0, "rate": consts.rate, "kick_sawtooth": consts.kick_sawtooth,
-          "radius": consts.radius, "mass": consts.mass}
-    cd = {k: np.atleast_1d(np.asarray(x)) for k, x in cd.items()}
+    cd = consts if isinstance(consts, dict) else _sequential_consts(consts)
     compiled = dsmc_sequential.compiled_signatures()
     v, w = state.v, state.w
     step, coll, last, out = dsmc_sequential.advance(v, w, np.asarray(state.step, np.uint64),
@@ -648,6 +669,7 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
     state = prep(_stack([_initial_state(s, ghost=not seq) for s in scenes]))
     if seq:
         state = _numpy_state(state)
+        seq_consts_eq, seq_consts_run = _sequential_consts(consts_eq), _sequential_consts(consts_run)
     n_cand = _n_candidates(N + N % 2, dt_factor)
 
     # intervals: equilibration (padded with zeros), then the driven sample intervals
@@ -700,10 +722,12 @@ def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, 
         c = chunk - n_eq_chunks
         deltas = run_d[:, c * K : (c + 1) * K] if driven else eq[:, chunk * K : (chunk + 1) * K]
         consts = consts_run if driven else consts_eq
+        if seq:  # converted once: JAX-to-NumPy transfers cost ~0.5 ms a chunk
+            consts = seq_consts_run if driven else seq_consts_eq
         before = trace_count()
         coll_before = int(np.sum(np.asarray(state.collisions)))
         t0 = time.perf_counter()
-        state, out = advance(state, consts, jnp.asarray(deltas if batched else deltas[0]), n_cand)
+        state, out = advance(state, consts, deltas if seq else jnp.asarray(deltas if batched else deltas[0]), n_cand)
         jax.block_until_ready(out)
         elapsed = time.perf_counter() - t0
         if trace_count() > before:  # (the sequential kernel counts its numba compilations here too)

@@ -61,14 +61,16 @@ _INV53 = 2.0**-53
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 
 
-def _ziggurat_tables(layers: int = 256, r: float = 3.6541528853610088, area: float = 4.92867323399e-3):
-    """Marsaglia-Tsang ziggurat tables for f(x) = exp(-x^2 / 2), with 52-bit integer abscissae.
+def _ziggurat_tables(bits: int, layers: int = 256, r: float = 3.6541528853610088, area: float = 4.92867323399e-3):
+    """Marsaglia-Tsang ziggurat tables for f(x) = exp(-x^2 / 2) with ``bits``-bit integer abscissae.
 
     Layer 0 is the base strip (rectangle of width area / f(r) holding the tail beyond r);
     layer i >= 1 has width x_i (x_1 the narrowest, x_255 = r) and spans f in [f_i, f_{i-1}].
-    A draw x = u w[i] (u < 2^52) is accepted at once when u < k[i], i.e. inside the next-narrower layer.
+    A draw x = u w[i] (0 <= u < 2^bits) lies in the layer's core, under the curve for sure,
+    when u < k[i] (x < x_{i-1}); otherwise the wedge (or tail) test decides.
+    Returns (k, w, f, r).
     """
-    m = 2.0**52
+    m = 2.0**bits
     k = np.zeros(layers, np.int64)
     w = np.zeros(layers)
     f = np.zeros(layers)
@@ -89,7 +91,11 @@ def _ziggurat_tables(layers: int = 256, r: float = 3.6541528853610088, area: flo
     return k, w, f, r
 
 
-_ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R = _ziggurat_tables()
+_ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R = _ziggurat_tables(52)  # one normal from a 64-bit word
+_ZIG_K23, _ZIG_W23, _, _ = _ziggurat_tables(23)  # two from a word, 32 bits each (kicks)
+#: the ziggurat tables as the kernels take them (separate arguments: a tuple of arrays costs
+#: reference counting in every inlined call, 20x the cost of a normal)
+_ZIG = (_ZIG_K, _ZIG_W, _ZIG_K23, _ZIG_W23, _ZIG_F, _ZIG_R)
 
 
 @njit(inline="always")
@@ -108,8 +114,26 @@ def _uniform(z):
 
 
 @njit(inline="always", error_model="numpy")
+def _outside_core(x, layer, base, counter, zf, zr):
+    """The ziggurat's test for a draw x beyond its layer's core: (accepted, value, counter).
+
+    Layer 0: a sample of the tail beyond r (Marsaglia 1964; always accepted); else x is kept
+    when a uniform height in the layer's wedge falls under the curve.
+    """
+    if layer == 0:
+        while True:
+            xx = -math.log(_uniform(_word(base, counter))) / zr
+            yy = -math.log(_uniform(_word(base, counter + np.uint64(1))))
+            counter += np.uint64(2)
+            if yy + yy > xx * xx:
+                return True, (zr + xx if x >= 0 else -(zr + xx)), counter
+    y = zf[layer] + (zf[layer - 1] - zf[layer]) * _uniform(_word(base, counter))
+    return y < math.exp(-0.5 * x * x), x, counter + np.uint64(1)
+
+
+@njit(inline="always", error_model="numpy")
 def _normal(base, counter, zk, zw, zf, zr):
-    """One N(0, 1) variate by the ziggurat method; returns (x, counter after the words used)."""
+    """One N(0, 1) variate by the ziggurat method (52-bit abscissa); returns (x, counter)."""
     while True:
         z = _word(base, counter)
         counter += np.uint64(1)
@@ -120,35 +144,75 @@ def _normal(base, counter, zk, zw, zf, zr):
             x = -x
         if u < zk[layer]:
             return x, counter
-        if layer == 0:  # the tail beyond r (Marsaglia 1964)
-            while True:
-                xx = -math.log(_uniform(_word(base, counter))) / zr
-                yy = -math.log(_uniform(_word(base, counter + np.uint64(1))))
-                counter += np.uint64(2)
-                if yy + yy > xx * xx:
-                    return (zr + xx if x >= 0 else -(zr + xx)), counter
-        else:  # the wedge between the layer's rectangle and the curve
-            y = zf[layer] + (zf[layer - 1] - zf[layer]) * _uniform(_word(base, counter))
-            counter += np.uint64(1)
-            if y < math.exp(-0.5 * x * x):
-                return x, counter
+        ok, x, counter = _outside_core(x, layer, base, counter, zf, zr)
+        if ok:
+            return x, counter
+
+
+@njit(inline="always")
+def _half_core(h, zk23, zw23):
+    """The ziggurat draw from the 32-bit half h of a word (8 bits layer, 1 sign, 23 abscissa).
+
+    Returns (x, layer, in_core); a draw outside its core goes to ``_half_rest``.
+    """
+    layer = np.int64(h & np.uint64(0xFF))
+    u = np.int64(h >> np.uint64(9))
+    x = np.float64(u) * zw23[layer]
+    if (h >> np.uint64(8)) & np.uint64(1):
+        x = -x
+    return x, layer, u < zk23[layer]
+
+
+@njit(**_JIT)
+def _half_rest(x, layer, base, counter, zk, zw, zf, zr):
+    """Finish a half-word draw outside its core (~1.5% of them): the wedge or tail test, and
+    after a rejection an independent 52-bit ``_normal`` draw (a rejection sampler's retry
+    need not use the same precision). Returns (x, counter)."""
+    ok, x, counter = _outside_core(x, layer, base, counter, zf, zr)
+    if ok:
+        return x, counter
+    return _normal(base, counter, zk, zw, zf, zr)
+
+
+@njit(**_JIT)
+def _fill_normal_pairs(out, base, counter, zk, zw, zk23, zw23, zf, zr):
+    """out[:] = N(0, 1) variates, two per word as in the kicks (len(out) even); returns counter."""
+    for i in range(out.shape[0] // 2):
+        z = _word(base, counter)
+        counter += np.uint64(1)
+        x, layer, core = _half_core(z & _MASK32, zk23, zw23)
+        if not core:
+            x, counter = _half_rest(x, layer, base, counter, zk, zw, zf, zr)
+        y, layer, core = _half_core(z >> np.uint64(32), zk23, zw23)
+        if not core:
+            y, counter = _half_rest(y, layer, base, counter, zk, zw, zf, zr)
+        out[2 * i] = x
+        out[2 * i + 1] = y
+    return counter
 
 
 @njit(**_JIT)
 def _fill_normals(out, base, counter, zk, zw, zf, zr):
+    """out[:] = N(0, 1) variates, one per 64-bit word (52-bit abscissae); returns counter."""
     for i in range(out.shape[0]):
-        out[i], counter = _normal(base, counter, zk, zw, zf, zr)
+        x, counter = _normal(base, counter, zk, zw, zf, zr)
+        out[i] = x
     return counter
 
 
-def standard_normals(n: int, seed: int = 0, counter: int = 0):
+def standard_normals(n: int, seed: int = 0, counter: int = 0, pairs: bool = True):
     """n N(0, 1) variates of the kernel's ziggurat from stream ``seed`` (for tests and checks).
 
+    ``pairs``: two variates per word as in the kicks (n even), else one per word (52-bit).
     Returns (values, counter after the words used).
     """
+    if pairs and n % 2:
+        raise ValueError(f"n = {n}: pairs need an even n")
     out = np.empty(n)
-    base = np.uint64(seed)
-    end = _fill_normals(out, base, np.uint64(counter), _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
+    if pairs:
+        end = _fill_normal_pairs(out, np.uint64(seed), np.uint64(counter), *_ZIG)
+    else:
+        end = _fill_normals(out, np.uint64(seed), np.uint64(counter), _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
     return out, int(end)
 
 
@@ -207,7 +271,7 @@ def _collide_pair(v, w, i, j, gx, gy, gabs, b, r_n, rtm, kcoul, finite_mu, q, a)
 @njit(**_JIT)
 def _advance_scene(v, w, base, counter, collisions, last_dt, deltas, r_n, rtm, mu, q, xi0, rate,
                    kick_sawtooth, a, mass, out_T_tr, out_T_rot, out_collisions, out_candidates,
-                   zk, zw, zf, zr):
+                   zk, zw, zk23, zw23, zf, zr):
     """Advance one scene through the sample intervals ``deltas`` (in place on v, w).
 
     Returns (counter, collisions, last_dt). Fills per interval: T_tr (saw-tooth mean), T_rot,
@@ -284,8 +348,14 @@ def _advance_scene(v, w, base, counter, collisions, last_dt, deltas, r_n, rtm, m
                     sy = 0.0
                     s2 = 0.0
                     for p in range(N):
-                        zx, counter = _normal(base, counter, zk, zw, zf, zr)
-                        zy, counter = _normal(base, counter, zk, zw, zf, zr)
+                        z = _word(base, counter)  # two normals from one word (the ziggurat's core: ~98.5%)
+                        counter += np.uint64(1)
+                        zx, layer, core = _half_core(z & _MASK32, zk23, zw23)
+                        if not core:
+                            zx, counter = _half_rest(zx, layer, base, counter, zk, zw, zf, zr)
+                        zy, layer, core = _half_core(z >> np.uint64(32), zk23, zw23)
+                        if not core:
+                            zy, counter = _half_rest(zy, layer, base, counter, zk, zw, zf, zr)
                         zsx += zx
                         zsy += zy
                         v[p, 0] += amp * zx
@@ -336,7 +406,7 @@ def _advance_one(v, w, step, collisions, last_dt, consts, deltas):
         v, w, np.uint64(c["base"]), np.uint64(step), np.int64(collisions), float(last_dt),
         np.ascontiguousarray(deltas, np.float64), float(c["r_n"]), float(c["rtm"]), float(c["mu"]), float(c["q"]),
         float(c["xi0"]), float(c["rate"]), float(c["kick_sawtooth"]), float(c["radius"]), float(c["mass"]),
-        out["T_tr"], out["T_rot"], out["collisions"], out["steps"], _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
+        out["T_tr"], out["T_rot"], out["collisions"], out["steps"], *_ZIG)
     return int(counter), int(coll), float(last), out
 
 
