@@ -40,7 +40,7 @@ ALL = FIG1 + FIG2 + FIG3_MU + FIG3_RN
 SOFT_SUBSET = ["paper-fig1-rtm0.4", "paper-fig2-rtm0", "paper-fig2-rtm0.4", "paper-fig2-rtm1", "paper-fig3-mu0.1"]
 CLOSURES = ("constant", "paper", "coulomb")
 STEADY_FROM = 10.0
-DSMC_N, DSMC_DURATION, DSMC_SEEDS = 11025, 100.0, 2
+DSMC_N, DSMC_DURATION, DSMC_SEEDS = 11025, 200.0, 4  # sequential method: ~1 min for all 23 sets
 SOFT_N, SOFT_DURATION = 256, 30.0
 
 
@@ -110,7 +110,7 @@ def stage_dsmc() -> dict:
         rows[n] = {"T_tr": v[:, 0].mean(), "T_tr_err": err[0], "R": v[:, 1].mean(), "R_err": err[1],
                    "T_tr_seed_scatter": scatter[0], "R_seed_scatter": scatter[1], "per_seed": v.tolist()}
     info = results[0].info
-    return {"rows": rows, "N": DSMC_N, "duration": DSMC_DURATION, "seeds": DSMC_SEEDS, "wall_s": wall,
+    return {"rows": rows, "N": DSMC_N, "duration": DSMC_DURATION, "seeds": DSMC_SEEDS, "wall_s": wall, "method": info["method"],
             "compile_s": info["compile_s"], "collisions_per_s": info["collisions_per_s"], "dt": info["dt"],
             "collisions": int(sum(int(r.collisions[-1]) for r in results)), "machine": machine()}
 
@@ -157,14 +157,18 @@ def stage_speed() -> dict:
         cost = (time.perf_counter() - t0) / 20
         rows.append({"engine": f"MF {c}", "config": "closed-form steady state", "wall_s": cost,
                      "T_tr": float(ss.T_tr_eq), "R": float(ss.R)})
-    for N, duration, dtf in ((500, 20.0, 0.05), (2000, 20.0, 0.05), (2000, 60.0, 0.05), (11025, 20.0, 0.05), (2000, 60.0, 0.25)):
+    configs = [("sequential", N, duration, None) for N, duration in ((500, 20.0), (2000, 20.0), (2000, 60.0), (11025, 20.0))]
+    configs += [("ntc", 2000, 60.0, 0.05), ("ntc", 11025, 20.0, 0.05), ("ntc", 2000, 60.0, 0.25)]
+    for method, N, duration, dtf in configs:
         scenes = [_scene(name, N, duration, 500 + s) for s in range(4)]
-        dsmc.run_batch(scenes, dt_factor=dtf)  # compile
+        kw = {"method": method} if dtf is None else {"method": method, "dt_factor": dtf}
+        dsmc.run_batch(scenes, **kw)  # compile
         t0 = time.perf_counter()
-        res = dsmc.run_batch(scenes, dt_factor=dtf)
+        res = dsmc.run_batch(scenes, **kw)
         cost = (time.perf_counter() - t0) / len(scenes)
         vals = np.array([_steady(r) for r in res])
-        rows.append({"engine": "DSMC", "config": f"N={N}, t={duration:g}, dt_factor={dtf:g}", "wall_s": cost,
+        label = f"N={N}, t={duration:g}" + (f", dt_factor={dtf:g}" if dtf is not None else "")
+        rows.append({"engine": f"DSMC {method}", "config": label, "wall_s": cost,
                      "T_tr": float(vals[:, 0].mean()), "R": float(vals[:, 1].mean()),
                      "rms_T": float(np.sqrt(np.mean((vals[:, 0] / ref["T_tr"] - 1) ** 2))),
                      "rms_R": float(np.sqrt(np.mean((vals[:, 1] / ref["R"] - 1) ** 2))),
@@ -219,7 +223,7 @@ def report() -> None:
                        f"{np.max(np.abs(e[:, 1])):.4f} | {np.sqrt(np.mean(e[:, 1] ** 2)):.4f} |")
     header = [f"DSMC: N = {d['N']}, {d['seeds']} seeds x {d['duration']:g} time units per set, steady = mean over t >= {STEADY_FROM:g} "
               f"(± {'blocking errors of the runs combined' if 'per_seed' in next(iter(d['rows'].values())) else 'standard error over the seeds (2 values: crude)'}); {d['collisions']:.3g} collisions in {d['wall_s']:.0f} s "
-              f"({d['collisions_per_s']:.3g} collisions/s after compilation, mean dt = {d['dt']:.4f}).",
+              f"({d['collisions_per_s']:.3g} collisions/s after compilation, method {d.get('method', 'ntc')}).",
               f"Soft sphere: N = {soft.get('N', '-')}, one run of {soft.get('duration', '-')} time units per set (± blocking error).",
               "MF: closed-form steady states with xi0^2 (1 - 1/N); units sigma = m = xi0 = 1. <r_t> paper: the paper's impact average; "
               "r_t eff coulomb: the constant r_t with the coulomb closure's steady R; <r_t> coulomb: the plain collision average at the coulomb steady state.", ""]
@@ -234,7 +238,8 @@ def report() -> None:
         ref = d["rows"][sp["set"]]  # values identical to the speed stage's (same seeds), errors current
         write_text_atomic(HERE / "speed.md", f"Set {sp['set']}; reference DSMC N = {d['N']}: T_tr = {ref['T_tr']:.4f} ± {ref['T_tr_err']:.4f}, "
                           f"R = {ref['R']:.4f} ± {ref['R_err']:.4f}. Errors: rms relative deviation from the reference "
-                          "(4 seeds for DSMC rows; statistical + systematic).\n\n" + "\n".join(rows) + "\n")
+                          "(4 seeds for DSMC rows; statistical + systematic). Wall s per run: a batch of 4 runs' wall time / 4 "
+                          "(sequential: scenes in 2 threads; ntc: one vmapped computation), after compilation.\n\n" + "\n".join(rows) + "\n")
 
     # plot: T_tr and R against the swept parameter, per figure
     fig, axes = plt.subplots(2, 4, figsize=(16, 7), constrained_layout=True)

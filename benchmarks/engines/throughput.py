@@ -24,6 +24,7 @@ run interleaved in one process so that they see the same machine load:
     python benchmarks/engines/throughput.py --goal /tmp/dsmc_prev.py current --tag 2cores
     taskset -c 0 python benchmarks/engines/throughput.py --goal /tmp/dsmc_prev.py current --tag 1core
     # -> results/throughput_goal_<tag>.json
+    python benchmarks/engines/throughput.py --goal ntc sequential --tag methods   # the two methods
 """
 
 from __future__ import annotations
@@ -90,7 +91,15 @@ def goal(paths, tag):
     from roughgas.io import write_json_atomic
     from roughgas.scenes import load_scene
 
-    engines = [(p, _engine(None if p == "current" else p, f"_dsmc_goal{i}")) for i, p in enumerate(paths)]
+    import functools
+
+    def entry(i, p):
+        if p in ("sequential", "ntc"):  # the installed engine with that method
+            mod = _engine(None)
+            return p, type("Method", (), {"run_batch": staticmethod(functools.partial(mod.run_batch, method=p))})
+        return p, _engine(None if p == "current" else p, f"_dsmc_goal{i}")
+
+    engines = [entry(i, p) for i, p in enumerate(paths)]
     rows = []
     for B in (1, 8):
         scenes = [load_scene("paper-fig2-rtm0.4").replace(**{
