@@ -242,8 +242,9 @@ def _collide_pair(v, w, i, j, gx, gy, gabs, b, r_n, rtm, kcoul, finite_mu, q, a)
     g . t = -b |g| (t = z x n), g_ct = g . t + a (w_i + w_j); r_t = min(r_t^m, r_t^C).
     """
     cb = math.sqrt(max(1.0 - b * b, 0.0))
-    hx = gx / gabs
-    hy = gy / gabs
+    inv = 1.0 / gabs
+    hx = gx * inv
+    hy = gy * inv
     nx = cb * hx - b * hy
     ny = cb * hy + b * hx
     gn = cb * gabs
@@ -256,14 +257,14 @@ def _collide_pair(v, w, i, j, gx, gy, gabs, b, r_n, rtm, kcoul, finite_mu, q, a)
             if rc < rt:
                 rt = rc
     jn = -0.5 * (1.0 + r_n) * gn  # J_n / m
-    jt = -q * (1.0 + rt) / (2.0 * (1.0 + q)) * gct  # J_t / m
+    jt = -(0.5 * q / (1.0 + q)) * (1.0 + rt) * gct  # J_t / m (the constant factor is hoisted out of the loop)
     dvx = jn * nx - jt * ny
     dvy = jn * ny + jt * nx
     v[i, 0] += dvx
     v[i, 1] += dvy
     v[j, 0] -= dvx
     v[j, 1] -= dvy
-    dw = jt / (q * a)
+    dw = jt * (1.0 / (q * a))
     w[i] += dw
     w[j] += dw
 
