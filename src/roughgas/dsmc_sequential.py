@@ -25,15 +25,16 @@ sample interval is tiled by equal kick spans s (m xi0^2 s = kick_sawtooth T_tr a
 start), and at each k s every particle gets v_i += xi0 sqrt(s) (z_i - mean z) with z_i ~ N(0, 1)
 per component (exact injected power, momentum conserved); samples report the saw-tooth's mean.
 The normals come from the ziggurat method (Marsaglia & Tsang 2000, 256 layers; exact: the
-rejection steps make the law the normal one; ~3 ns each against ~20 ns for a libm Box-Muller,
-which made the kicks cost more than the collisions at r_n = 0.95).
+rejection steps make the law the normal one), two from each 64-bit word (23-bit abscissae;
+a draw outside its layer's core finishes with 52-bit ones): ~1.5 ns each against ~18 ns for a
+libm Box-Muller, which made the kicks cost more than the collisions at r_n = 0.95.
 
 Random numbers: one counter-based SplitMix64 stream per scene, word k = mix(base + k golden);
 the counter (``DSMCState.step``) advances by every word used (2 per candidate, ~2 per normal),
 so a run is a pure function of (scene, seed) and a resumed run is the identical trajectory.
 
 Cost (2-core Xeon, N = 11025, phi = 0.34; benchmarks/engines/throughput.md): ~10 ns per
-candidate, ~50 ns per collision in the candidate loop, plus ~8 ns per particle and kick.
+candidate, ~50 ns per collision in the candidate loop, plus ~3 ns per particle and kick.
 Arithmetic in float64; float32 storage rounds v and w after each update.
 """
 
@@ -349,7 +350,10 @@ def _advance_scene(v, w, base, counter, collisions, last_dt, deltas, r_n, rtm, m
                     sy = 0.0
                     s2 = 0.0
                     for p in range(N):
-                        z = _word(base, counter)  # two normals from one word (the ziggurat's core: ~98.5%)
+                        # two normals from one word (the ziggurat's core: ~98.5%); written out as in
+                        # _fill_normal_pairs: an inlined helper returning (x, y, counter) made the
+                        # whole kernel ~5x slower with numba 0.68 (measured, not understood)
+                        z = _word(base, counter)
                         counter += np.uint64(1)
                         zx, layer, core = _half_core(z & _MASK32, zk23, zw23)
                         if not core:
