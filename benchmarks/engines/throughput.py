@@ -92,11 +92,11 @@ def goal(paths, tag):
     from roughgas.scenes import load_scene
 
     import functools
+    import types
 
     def entry(i, p):
         if p in ("sequential", "ntc"):  # the installed engine with that method
-            mod = _engine(None)
-            return p, type("Method", (), {"run_batch": staticmethod(functools.partial(mod.run_batch, method=p))})
+            return p, types.SimpleNamespace(run_batch=functools.partial(_engine(None).run_batch, method=p))
         return p, _engine(None if p == "current" else p, f"_dsmc_goal{i}")
 
     engines = [entry(i, p) for i, p in enumerate(paths)]

@@ -104,6 +104,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._rng import _GOLDEN, mix64
 from ._validate import ParameterError, check_range
 from .collision import CollisionRule, collide
 from .meanfield import pair_correlation
@@ -124,27 +125,17 @@ METHODS = ("sequential", "ntc")
 #: file name of the checkpoint written into ``checkpoint_dir``.
 CHECKPOINT_NAME = "dsmc_checkpoint.npz"
 
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_M1 = np.uint64(0xBF58476D1CE4E5B9)
-_M2 = np.uint64(0x94D049BB133111EB)
 _KICK_STREAM = np.uint64(0x3C6EF372FE94F82B)
 _DEFAULT_NUMERICS = Numerics()
 _IGNORED_NUMERICS = ("contact_time", "steps_per_contact", "skin", "neighbor_capacity", "stepping")
 
 
-def _mix(z):
-    """SplitMix64 finaliser (uint64 -> uint64)."""
-    z = (z ^ (z >> np.uint64(30))) * _M1
-    z = (z ^ (z >> np.uint64(27))) * _M2
-    return z ^ (z >> np.uint64(31))
+_mix = mix64  # SplitMix64 finaliser (uint64 -> uint64)
 
 
 def _seed_base(seed: int) -> np.uint64:
     with np.errstate(over="ignore"):
-        z = np.uint64(seed) * _GOLDEN + np.uint64(0x5DEECE66D)
-        z = (z ^ (z >> np.uint64(30))) * _M1
-        z = (z ^ (z >> np.uint64(27))) * _M2
-        return z ^ (z >> np.uint64(31))
+        return mix64(np.uint64(seed) * _GOLDEN + np.uint64(0x5DEECE66D))
 
 
 def _bits(base, first, n):
@@ -488,20 +479,20 @@ def _sequential_consts(consts: _Consts) -> dict:
     return {k: np.atleast_1d(np.asarray(x)) for k, x in cd.items()}
 
 
-def _advance_sequential(state: DSMCState, consts: _Consts, deltas, n_cand: int = 0):
+def _advance_sequential(state: DSMCState, consts: dict, deltas, n_cand: int = 0):
     """``_advance`` with the sequential kernel (``roughgas.dsmc_sequential``) for a batch.
 
-    Same state, constants and samples as the NTC chunk (``steps``: candidates per interval).
+    ``consts``: from ``_sequential_consts``; ``n_cand`` is unused (the NTC chunk's signature).
+    Same state and samples as the NTC chunk (``steps``: candidates per interval).
     A numba compilation (first call in a process without the on-disk cache) counts in ``trace_count``.
     """
     from . import dsmc_sequential
 
-    cd = consts if isinstance(consts, dict) else _sequential_consts(consts)
     compiled = dsmc_sequential.compiled_signatures()
     v, w = state.v, state.w
     step, coll, last, out = dsmc_sequential.advance(v, w, np.asarray(state.step, np.uint64),
                                                     np.asarray(state.collisions, np.int64),
-                                                    np.asarray(state.last_dt, np.float64), cd, np.asarray(deltas, np.float64))
+                                                    np.asarray(state.last_dt, np.float64), consts, np.asarray(deltas, np.float64))
     _TRACES["advance"] += dsmc_sequential.compiled_signatures() - compiled
     return DSMCState(v, w, step, coll, last, None), out
 

@@ -47,11 +47,10 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from numba import njit
 
+from ._rng import _GOLDEN, _M1, _M2  # the package's SplitMix64 constants
+
 __all__ = ["advance", "standard_normals"]
 
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_M1 = np.uint64(0xBF58476D1CE4E5B9)
-_M2 = np.uint64(0x94D049BB133111EB)
 _MASK32 = np.uint64(0xFFFFFFFF)
 _MASK52 = np.uint64((1 << 52) - 1)
 _INV53 = 2.0**-53
@@ -218,13 +217,16 @@ def standard_normals(n: int, seed: int = 0, counter: int = 0, pairs: bool = True
 
 
 @njit(**_JIT)
-def _state_sums(v):
-    """(max_i |v_i|^2, sum v_x, sum v_y, sum |v|^2) in float64."""
+def _shift_and_sums(v, w, shift_x, shift_y):
+    """v -= shift in place; returns (max_i |v_i|^2, sum v_x, sum v_y, sum |v|^2, sum w^2) in float64."""
     vmax2 = 0.0
     sx = 0.0
     sy = 0.0
     s2 = 0.0
+    srot = 0.0
     for p in range(v.shape[0]):
+        v[p, 0] -= shift_x
+        v[p, 1] -= shift_y
         vx = np.float64(v[p, 0])
         vy = np.float64(v[p, 1])
         e = vx * vx + vy * vy
@@ -232,7 +234,8 @@ def _state_sums(v):
         sx += vx
         sy += vy
         s2 += e
-    return vmax2, sx, sy, s2
+        srot += np.float64(w[p]) ** 2
+    return vmax2, sx, sy, s2, srot
 
 
 @njit(inline="always", error_model="numpy")
@@ -287,7 +290,7 @@ def _advance_scene(v, w, base, counter, collisions, last_dt, deltas, r_n, rtm, m
     finite_mu = math.isfinite(mu)
     power = mass * xi0 * xi0
     inertia = q * mass * a * a
-    vmax2, sx, sy, s2 = _state_sums(v)
+    vmax2, sx, sy, s2, _ = _shift_and_sums(v, w, 0.0, 0.0)
     T_now = 0.5 * mass * (s2 / N - (sx / N) ** 2 - (sy / N) ** 2)
     shift_x = 0.0
     shift_y = 0.0
@@ -338,21 +341,19 @@ def _advance_scene(v, w, base, counter, collisions, last_dt, deltas, r_n, rtm, m
                 t = t_kick
                 last_dt = s_k
                 if power > 0.0:
-                    # v_i += amp z_i in one pass with the sums; the mean kick amp <z> is removed
-                    # at the interval's end (below): collisions see only differences v_i - v_j
-                    # and T_tr, G only the velocities relative to their mean, so deferring the
+                    # v_i += amp z_i and the new max |v|^2 in one pass; the mean kick amp <z> is
+                    # removed at the interval's end (below): collisions see only differences
+                    # v_i - v_j and G bounds them from the stored velocities, so deferring the
                     # uniform shift changes nothing but the stored frame in between.
                     amp = xi0 * math.sqrt(s_k)
                     zsx = 0.0
                     zsy = 0.0
                     vmax2 = 0.0
-                    sx = 0.0
-                    sy = 0.0
-                    s2 = 0.0
                     for p in range(N):
                         # two normals from one word (the ziggurat's core: ~98.5%); written out as in
                         # _fill_normal_pairs: an inlined helper returning (x, y, counter) made the
-                        # whole kernel ~5x slower with numba 0.68 (measured, not understood)
+                        # whole kernel 3x slower with numba 0.68 (2.15e6 against 6.6e6 collisions/s,
+                        # same process; measured, not understood)
                         z = _word(base, counter)
                         counter += np.uint64(1)
                         zx, layer, core = _half_core(z & _MASK32, zk23, zw23)
@@ -365,33 +366,11 @@ def _advance_scene(v, w, base, counter, collisions, last_dt, deltas, r_n, rtm, m
                         zsy += zy
                         v[p, 0] += amp * zx
                         v[p, 1] += amp * zy
-                        vx = np.float64(v[p, 0])
-                        vy = np.float64(v[p, 1])
-                        e = vx * vx + vy * vy
-                        vmax2 = max(vmax2, e)
-                        sx += vx
-                        sy += vy
-                        s2 += e
+                        vmax2 = max(vmax2, np.float64(v[p, 0]) ** 2 + np.float64(v[p, 1]) ** 2)
                     shift_x += amp * zsx / N
                     shift_y += amp * zsy / N
-                    T_now = 0.5 * mass * (s2 / N - (sx / N) ** 2 - (sy / N) ** 2)
         # the interval's end: remove the kicks' mean (momentum conserved), sums for the samples
-        vmax2 = 0.0
-        sx = 0.0
-        sy = 0.0
-        s2 = 0.0
-        srot = 0.0
-        for p in range(N):
-            v[p, 0] -= shift_x
-            v[p, 1] -= shift_y
-            vx = np.float64(v[p, 0])
-            vy = np.float64(v[p, 1])
-            e = vx * vx + vy * vy
-            vmax2 = max(vmax2, e)
-            sx += vx
-            sy += vy
-            s2 += e
-            srot += np.float64(w[p]) ** 2
+        vmax2, sx, sy, s2, srot = _shift_and_sums(v, w, shift_x, shift_y)
         shift_x = 0.0
         shift_y = 0.0
         T_now = 0.5 * mass * (s2 / N - (sx / N) ** 2 - (sy / N) ** 2)
