@@ -27,7 +27,7 @@ class StandIn:
     def __init__(self):
         self.calls = []
 
-    def __call__(self, scene, *, progress=False, checkpoint_dir=None, resume=False):
+    def __call__(self, scene, *, progress=False, checkpoint_dir=None, resume=False, allow_large=False):
         self.calls.append(dict(scene=scene, progress=progress, checkpoint_dir=checkpoint_dir, resume=resume))
         pr = scene.protocol
         t = np.arange(0.0, pr.duration + 0.5 * pr.sample_interval, pr.sample_interval)
@@ -101,10 +101,11 @@ def test_bad_scene_file_names_the_key(tmp_path, capsys, stand_in):
     assert "normal_restitution" in capsys.readouterr().err
 
 
-def test_unavailable_engine_is_an_error(monkeypatch, tmp_path, capsys):
-    monkeypatch.setitem(cli_simulate.ENGINES, "dsmc", "roughgas._no_such_engine")
-    assert main(["simulate", "demo", "--out", str(tmp_path / "o"), "--engine", "dsmc"]) == 2
-    assert "dsmc" in capsys.readouterr().err
+def test_unknown_engine_is_one_line_with_a_suggestion(tmp_path, capsys):
+    assert main(["simulate", "demo", "--out", str(tmp_path / "o"), "--engine", "dsmcc"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'dsmc'" in err[0] and "soft" in err[0], err
+    assert not (tmp_path / "o").exists()
 
 
 # ------------------------------------------------------------------------------------------
@@ -163,18 +164,63 @@ def test_soft_engine_run_directory(soft_run):
     assert (out / "temperatures.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_soft_engine_resume_from_run_directory(soft_run, tmp_path):
-    # The run directory holds the engine's checkpoint; --resume from it gives the same samples
-    # as the uninterrupted run (resume equals uninterrupted is the engine's contract; here the
-    # CLI passes DIR and the flag through and rewrites the files from the resumed result).
-    import shutil
+def _cut_after(monkeypatch, chunks):
+    """Make the CLI's engine stop (as Ctrl-C would) once a checkpoint after ``chunks`` chunks is written."""
+    real = cli_simulate.engine_run
 
+    def stop(path, done):
+        if done >= chunks:
+            raise KeyboardInterrupt
+
+    def patched(name):
+        f = real(name)
+        return lambda scene, **kw: f(scene, on_checkpoint=stop, **kw)
+
+    monkeypatch.setattr(cli_simulate, "engine_run", patched)
+
+
+def test_soft_engine_resume_of_a_run_cut_mid_run(soft_run, tmp_path, monkeypatch, capsys):
+    # TINY: 20 equilibration chunks, then 20 chunks of 2 samples with a checkpoint after each;
+    # cut after chunk 30 (mid-drive), resume: the samples equal the uninterrupted run's exactly
+    # (same operations on the same state), and meta.json records both legs.
     rc, out = soft_run
-    copy = tmp_path / "resumed"
-    shutil.copytree(out, copy)
-    before = read_csv(out / "temperatures.csv")
-    (copy / "temperatures.csv").unlink()
-    assert main(["simulate", str(out.parent / "tiny.toml"), "--out", str(copy), "--no-progress", "--resume"]) == 0
-    after = read_csv(copy / "temperatures.csv")
-    for key in ("t", "T_tr", "T_rot", "collisions"):
+    cut = tmp_path / "cut"
+    args = ["simulate", str(out.parent / "tiny.toml"), "--out", str(cut), "--no-progress"]
+    _cut_after(monkeypatch, 30)
+    assert main(args) == 130
+    assert "--resume" in capsys.readouterr().err
+    assert not (cut / "temperatures.csv").exists() and (cut / "checkpoint.npz").is_file()
+    monkeypatch.undo()
+    assert main(args + ["--resume"]) == 0
+    before, after = read_csv(out / "temperatures.csv"), read_csv(cut / "temperatures.csv")
+    for key in ("t", "T_tr", "T_rot", "collisions", "T_tr_local"):
         np.testing.assert_array_equal(after[key], before[key], err_msg=key)
+    meta = json.loads((cut / "meta.json").read_text())
+    assert meta["resumed"] is True and [leg["to_chunk"] for leg in meta["legs"]] == [30, 40]
+    assert meta["legs"][1]["from_chunk"] == 30 and all(leg["wall_s"] > 0 for leg in meta["legs"])
+    assert meta["wall_s"] == pytest.approx(sum(leg["wall_s"] for leg in meta["legs"]))
+    first = json.loads((out / "meta.json").read_text())
+    assert first["resumed"] is False and len(first["legs"]) == 1
+
+
+def test_resume_refusals_are_one_line_naming_out(soft_run, tmp_path, capsys):
+    rc, out = soft_run
+    tiny = str(out.parent / "tiny.toml")
+    cases = [
+        (["--resume", "--out", str(tmp_path / "empty")], "no checkpoint.npz"),
+        (["--resume", "--out", str(out), "--engine", "dsmc"], "engine engine is 'soft' there, 'dsmc' now"),
+        # a longer --duration is another scene (it was a broadcast traceback for DSMC)
+        (["--resume", "--out", str(out), "--duration", "3"], "protocol.duration is 2.0 there, 3.0 now"),
+    ]
+    for extra, why in cases:
+        assert main(["simulate", tiny, "--no-progress"] + extra) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and why in err[0] and "--out" in err[0], err
+
+
+def test_size_guard_is_one_line_naming_the_override(tmp_path, capsys):
+    # 1e12 discs: terabytes by either engine's estimate; refused before anything is allocated
+    for engine in ("soft", "dsmc"):
+        assert main(["simulate", "demo", "--out", str(tmp_path / "big"), "--N", str(10**12), "--engine", engine]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "GiB" in err[0] and "--force-memory" in err[0], err

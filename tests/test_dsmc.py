@@ -239,18 +239,14 @@ def test_batch_equals_single_runs(small_run):
 def test_resume_continues_the_identical_trajectory(small_run, method, tmp_path, monkeypatch):
     reference = small_run if method == "sequential" else dsmc.run(_small(), method=method)
     saved = []
-    original = dsmc._save_checkpoint
 
-    def crash_after_third(path, payload):
-        original(path, payload)
-        saved.append(1)
+    def crash_after_third(path, chunks_done):
+        saved.append(chunks_done)
         if len(saved) == 3:
             raise KeyboardInterrupt("simulated crash")
 
-    monkeypatch.setattr(dsmc, "_save_checkpoint", crash_after_third)
     with pytest.raises(KeyboardInterrupt):
-        dsmc.run(_small(), checkpoint_dir=tmp_path, method=method)
-    monkeypatch.setattr(dsmc, "_save_checkpoint", original)
+        dsmc.run(_small(), checkpoint_dir=tmp_path, method=method, on_checkpoint=crash_after_third)
     other = "ntc" if method == "sequential" else "sequential"
     with pytest.raises(ParameterError, match="method"):  # a checkpoint continues only its own method
         dsmc.run(_small(), checkpoint_dir=tmp_path, resume=True, method=other)
@@ -275,12 +271,17 @@ def test_bad_input_raises_parameter_error():
         dsmc.run_batch([])
 
 
-def test_cli_engine_table_points_here():
-    # `roughgas simulate --engine dsmc` calls roughgas.dsmc.run with the engine signature
-    # (the CLI itself is tested in tests/test_cli_simulate.py)
-    from roughgas.cli.simulate import engine_run
+def test_registry_gives_the_dsmc_engine_with_its_knobs():
+    # `roughgas simulate --engine dsmc` and sweep.simulate_batch(engine="dsmc") take the engine
+    # from the registry (the CLI itself is tested in tests/test_cli_simulate.py)
+    from roughgas.engines import DSMC, get_engine
 
-    assert engine_run("dsmc") is dsmc.run
+    e = get_engine("dsmc", method="ntc")
+    assert isinstance(e, DSMC)
+    assert e.fingerprint() == {"engine": "dsmc", "dt_factor": dsmc.DEFAULT_DT_FACTOR,
+                               "kick_sawtooth": dsmc.KICK_SAWTOOTH, "method": "ntc"}
+    with pytest.raises(ParameterError, match="dt_factor"):
+        get_engine("dsmc", method="ntc", dt_factor=2.0)
 
 
 @pytest.mark.physics

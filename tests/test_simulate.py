@@ -159,24 +159,20 @@ def test_resume_equals_uninterrupted(tmp_path, monkeypatch):
     sc = scene(**{"protocol.duration": 4.0, "numerics.chunk_time": 1.0, "numerics.checkpoint_interval": 1.0})
     full = sim.run(sc)
     saves = []
-    real_save = sim._save_checkpoint
 
-    def interrupted(*args, **kwargs):
-        real_save(*args, **kwargs)
-        saves.append(1)
+    def interrupted(path, chunks_done):
+        saves.append(chunks_done)
         if len(saves) == 2:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(sim, "_save_checkpoint", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        sim.run(sc, checkpoint_dir=tmp_path)
-    monkeypatch.setattr(sim, "_save_checkpoint", real_save)
+        sim.run(sc, checkpoint_dir=tmp_path, on_checkpoint=interrupted)
     resumed = sim.run(sc, checkpoint_dir=tmp_path, resume=True)
     np.testing.assert_array_equal(resumed.T_tr, full.T_tr)
     np.testing.assert_array_equal(resumed.T_rot, full.T_rot)
     np.testing.assert_array_equal(resumed.collisions, full.collisions)
     assert (tmp_path / "checkpoint.npz").is_file()
-    with pytest.raises(ParameterError, match="different scene"):
+    with pytest.raises(ParameterError, match="protocol.seed is 0 there, 9 now"):
         sim.run(sc.replace(**{"protocol.seed": 9}), checkpoint_dir=tmp_path, resume=True)
 
 

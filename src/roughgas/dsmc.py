@@ -93,11 +93,7 @@ of freedom, T_tr = m <|v - V_cm|^2> / 2, T_rot = I <w^2>, I = q m (sigma/2)^2.
 
 from __future__ import annotations
 
-import io as _io
 import math
-import sys
-import time
-from pathlib import Path
 from typing import NamedTuple, Sequence
 
 import jax
@@ -105,13 +101,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._rng import _GOLDEN, mix64
-from ._validate import ParameterError, check_range
+from ._validate import ParameterError
 from .collision import CollisionRule, collide
 from .meanfield import pair_correlation
 from .output import RunResult
 from .scenes import Numerics
 
-__all__ = ["run", "run_batch", "DSMCState", "trace_count", "CHECKPOINT_NAME", "DEFAULT_DT_FACTOR", "METHODS"]
+__all__ = ["run", "run_batch", "DSMCState", "trace_count", "DEFAULT_DT_FACTOR", "METHODS"]
 
 #: fraction of the M / 2 A-B pairs drawn as NTC candidates per step (see the module docstring).
 DEFAULT_DT_FACTOR = 0.05
@@ -121,9 +117,6 @@ KICK_SAWTOOTH = 0.1
 
 #: the two implementations: "sequential" (default, roughgas.dsmc_sequential) and "ntc" (this module's JAX engine).
 METHODS = ("sequential", "ntc")
-
-#: file name of the checkpoint written into ``checkpoint_dir``.
-CHECKPOINT_NAME = "dsmc_checkpoint.npz"
 
 _KICK_STREAM = np.uint64(0x3C6EF372FE94F82B)
 _DEFAULT_NUMERICS = Numerics()
@@ -613,176 +606,25 @@ def _stack(trees):
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *trees)
 
 
-def _save_checkpoint(path: Path, payload: dict) -> None:
-    from .io import write_bytes_atomic
-
-    buf = _io.BytesIO()
-    np.savez(buf, **payload)
-    write_bytes_atomic(path, buf.getvalue())
-
-
 def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, resume: bool = False,
-              method: str = "sequential", dt_factor: float = None, kick_sawtooth: float = None) -> list[RunResult]:
+              method: str = "sequential", dt_factor: float = None, kick_sawtooth: float = None,
+              **kwargs) -> list[RunResult]:
     """Run several scenes with the same N (and number of samples) as one batch.
 
     Returns one ``RunResult`` per scene (see ``run``). Scenes may differ in every physical
     and protocol value; each keeps its own seed and random stream. ``method="sequential"``
     runs the scenes in parallel threads (one per core), ``"ntc"`` as one vmapped computation.
+    The engine is ``roughgas.engines.DSMC`` under the protocol driver ``roughgas.engines.run``
+    (``kwargs``: its allow_large, on_checkpoint).
     """
-    scenes = list(scenes)
-    _check_batch(scenes)
-    if method not in METHODS:
-        raise ParameterError(f"method = {method!r}; allowed: {', '.join(METHODS)}")
-    seq = method == "sequential"
-    if seq and dt_factor is not None:
-        raise ParameterError("dt_factor applies to method='ntc' only (the sequential method has no time step)")
-    dt_factor = DEFAULT_DT_FACTOR if dt_factor is None else dt_factor
-    check_range("dt_factor", dt_factor, 0.0, 1.0, low_open=True)
-    kick_sawtooth = KICK_SAWTOOTH if kick_sawtooth is None else kick_sawtooth
-    check_range("kick_sawtooth", kick_sawtooth, 0.0, 1.0, low_open=True)
-    B = len(scenes)
-    batched = B > 1 or seq  # the sequential kernel always takes a leading batch axis
-    advance = _advance_sequential if seq else (_advance_batch_jit if B > 1 else _advance_jit)
-    N = scenes[0].particles.N
-    t_samples = [_schedule(s)[0] for s in scenes]
-    S1 = len(t_samples[0])
-    K = _schedule(scenes[0])[1]
-    eq_lists = [_schedule(s)[2] for s in scenes]
-    n_eq = max(len(e) for e in eq_lists)
+    from .engines import DSMC, run as drive  # the engine lives above this module (roughgas.engines)
 
-    def prep(x):
-        return x if batched else jax.tree_util.tree_map(lambda a: a[0], x)
-
-    # elastic smooth equilibration keeps a Maxwellian stationary at any dt (|g| is conserved by
-    # each collision: detailed balance), so it runs at the majorant limit
-    consts_eq = prep(_stack([_consts(s, equilibrate=True, kick_sawtooth=kick_sawtooth) for s in scenes]))
-    consts_run = prep(_stack([_consts(s, equilibrate=False, kick_sawtooth=kick_sawtooth) for s in scenes]))
-    state = prep(_stack([_initial_state(s, ghost=not seq) for s in scenes]))
-    if seq:
-        state = _numpy_state(state)
-        seq_consts_eq, seq_consts_run = _sequential_consts(consts_eq), _sequential_consts(consts_run)
-    n_cand = _n_candidates(N + N % 2, dt_factor)
-
-    # intervals: equilibration (padded with zeros), then the driven sample intervals
-    eq = np.zeros((B, n_eq))
-    for i, e in enumerate(eq_lists):
-        eq[i, : len(e)] = e
-    run_d = np.stack([np.full(S1 - 1, s.protocol.sample_interval) for s in scenes])
-    n_eq_chunks = -(-n_eq // K)
-    n_run_chunks = -(-(S1 - 1) // K)
-    eq = np.pad(eq, ((0, 0), (0, n_eq_chunks * K - n_eq)))
-    run_d = np.pad(run_d, ((0, 0), (0, n_run_chunks * K - (S1 - 1))))
-
-    samples = {k: np.zeros((B, S1)) for k in ("T_tr", "T_rot", "collisions", "steps")}
-    ckpt = Path(checkpoint_dir) / CHECKPOINT_NAME if checkpoint_dir is not None else None
-    interval = scenes[0].numerics.checkpoint_interval
-    chunk_done = 0  # chunks completed, over equilibration then driven chunks
-    compile_s = 0.0
-    if resume and ckpt is not None and ckpt.is_file():
-        data = np.load(ckpt)
-        if int(data["N"]) != N or int(data["B"]) != B or not np.array_equal(data["seeds"], [s.protocol.seed for s in scenes]):
-            raise ParameterError(f"checkpoint {ckpt} belongs to a different run (N, batch or seeds differ)")
-        saved_method = str(data["method"]) if "method" in data else "ntc"
-        if saved_method != method:
-            raise ParameterError(f"checkpoint {ckpt} was written by method={saved_method!r}, not {method!r}")
-        dt = _dtype(scenes[0])
-        state = DSMCState(jnp.asarray(data["v"], dt), jnp.asarray(data["w"], dt), jnp.asarray(data["step"], jnp.uint64),
-                          jnp.asarray(data["collisions"], jnp.int64), jnp.asarray(data["last_dt"], jnp.float64),
-                          jnp.asarray(data["ghost"], jnp.int32) if N % 2 and not seq else None)
-        state = state if batched else jax.tree_util.tree_map(lambda a: a[0], state)
-        if seq:
-            state = _numpy_state(state)
-        for k in samples:
-            samples[k] = np.array(data[f"sample_{k}"])
-        chunk_done = int(data["chunk_done"])
-
-    total_chunks = n_eq_chunks + n_run_chunks
-    wall0 = time.perf_counter()
-    run_wall = 0.0
-    timed_collisions = 0
-    last_ckpt_t = -math.inf
-    for chunk in range(chunk_done, total_chunks):
-        driven = chunk >= n_eq_chunks
-        if driven and chunk == n_eq_chunks:
-            # t = 0: record the initial sample, reset the collision counter
-            state = state._replace(collisions=jnp.zeros_like(state.collisions), last_dt=jnp.zeros_like(state.last_dt))
-            T_tr0, T_rot0, _ = (jax.vmap(_temperatures) if batched else _temperatures)(
-                jax.tree_util.tree_map(jnp.asarray, state), consts_run)
-            samples["T_tr"][:, 0] = np.atleast_1d(np.asarray(T_tr0))
-            samples["T_rot"][:, 0] = np.atleast_1d(np.asarray(T_rot0))
-        c = chunk - n_eq_chunks
-        deltas = run_d[:, c * K : (c + 1) * K] if driven else eq[:, chunk * K : (chunk + 1) * K]
-        consts = consts_run if driven else consts_eq
-        if seq:  # converted once: JAX-to-NumPy transfers cost ~0.5 ms a chunk
-            consts = seq_consts_run if driven else seq_consts_eq
-        before = trace_count()
-        coll_before = int(np.sum(np.asarray(state.collisions)))
-        t0 = time.perf_counter()
-        state, out = advance(state, consts, deltas if seq else jnp.asarray(deltas if batched else deltas[0]), n_cand)
-        jax.block_until_ready(out)
-        elapsed = time.perf_counter() - t0
-        if trace_count() > before:  # (the sequential kernel counts its numba compilations here too)
-            compile_s += elapsed  # includes running this chunk once; see info["compile_s"] doc
-        elif driven:
-            run_wall += elapsed
-            timed_collisions += int(np.sum(np.asarray(state.collisions))) - coll_before
-        if driven:
-            lo = 1 + c * K
-            hi = min(S1, lo + K)
-            for k in samples:
-                samples[k][:, lo:hi] = np.atleast_2d(np.asarray(out[k]))[:, : hi - lo] if batched else np.asarray(out[k])[None, : hi - lo]
-        if progress:
-            print(f"\rdsmc: chunk {chunk + 1}/{total_chunks}", end="", file=sys.stderr, flush=True)
-        t_sim = (c + 1) * K * scenes[0].protocol.sample_interval if driven else 0.0
-        if ckpt is not None and (interval is None or t_sim - last_ckpt_t >= interval or chunk == total_chunks - 1):
-            last_ckpt_t = t_sim
-            st = jax.tree_util.tree_map(lambda a: np.asarray(a) if batched else np.asarray(a)[None], state)
-            _save_checkpoint(ckpt, dict(
-                N=N, B=B, seeds=np.array([s.protocol.seed for s in scenes]), chunk_done=chunk + 1, method=method,
-                v=st.v, w=st.w, step=st.step, collisions=st.collisions, last_dt=st.last_dt,
-                ghost=st.ghost if st.ghost is not None else np.zeros(B, np.int32),
-                **{f"sample_{k}": x for k, x in samples.items()}))
-    if progress:
-        print(file=sys.stderr)
-    wall = time.perf_counter() - wall0
-
-    # throughput over the driven chunks that did not compile (all scenes of the batch together)
-    collisions_per_s = timed_collisions / run_wall if run_wall > 0 else float("nan")
-    results = []
-    for i, scene in enumerate(scenes):
-        steps_i = samples["steps"][i, 1:].sum()
-        duration_i = t_samples[i][-1]
-        info = {
-            "engine": "dsmc",
-            "seed": scene.protocol.seed,
-            "N": N,
-            "wall_s": wall,
-            "compile_s": compile_s,
-            "collisions_per_s": collisions_per_s,
-            "method": method,
-            "dt": float(duration_i / steps_i) if steps_i else float("nan"),
-            "steps": int(steps_i),
-            "time_step": ("none: one candidate pair at a time, dt_c = 2 / (N 2 n sigma chi G), G = 2 max|v| tracked "
-                          "('steps' counts candidates, 'dt' their mean spacing)") if seq else
-                         "adaptive NTC: dt = 2 n_c q / (N 2 n sigma chi G), G = 2 max|v| tracked (mean dt reported as 'dt')",
-            "dt_factor": None if seq else dt_factor,
-            "candidates_per_step": 1 if seq else n_cand,
-            "kick_sawtooth": kick_sawtooth,
-            "batch_size": B,
-            "ignored_numerics": [k for k in _IGNORED_NUMERICS if getattr(scene.numerics, k) != getattr(_DEFAULT_NUMERICS, k)],
-            "dtype": scene.numerics.dtype,
-            "sampling": "T_tr at the mid-point of the last kick's saw-tooth (see roughgas.dsmc)",
-            "resumed": bool(resume and chunk_done > 0),
-        }
-        results.append(RunResult(
-            t=t_samples[i].copy(), T_tr=samples["T_tr"][i].copy(), T_rot=samples["T_rot"][i].copy(),
-            collisions=samples["collisions"][i].astype(np.int64), info=info,
-        ))
-    return results
+    engine = DSMC(method=method, dt_factor=dt_factor, kick_sawtooth=kick_sawtooth)
+    return drive(engine, list(scenes), progress=progress, checkpoint_dir=checkpoint_dir, resume=resume, **kwargs)
 
 
 def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = False, method: str = "sequential",
-        dt_factor: float = None, kick_sawtooth: float = None) -> RunResult:
+        dt_factor: float = None, kick_sawtooth: float = None, **kwargs) -> RunResult:
     """Simulate one scene with DSMC; returns a ``roughgas.output.RunResult``.
 
     Samples t = 0, sample_interval, ... duration [time] (t = 0 when driving starts): T_tr, T_rot
@@ -799,4 +641,4 @@ def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = Fa
     knobs (smaller is more accurate and slower).
     """
     return run_batch([scene], progress=progress, checkpoint_dir=checkpoint_dir, resume=resume, method=method,
-                     dt_factor=dt_factor, kick_sawtooth=kick_sawtooth)[0]
+                     dt_factor=dt_factor, kick_sawtooth=kick_sawtooth, **kwargs)[0]

@@ -24,6 +24,9 @@ class RunResult:
         info: engine facts recorded in meta.json: ``engine``, ``seed``, ``wall_s``,
             ``compile_s``, throughput (``particle_steps_per_s`` or ``collisions_per_s``),
             derived numerics (time step, stiffness, ...), extra observables.
+        steady: the measured steady state over the run's second half with blocking errors
+            (``measured_steady_state``: T_tr, T_tr_err, T_rot, R, ...), as meta.json's
+            "steady"; filled by every engine's run (``roughgas.engines.run``), None otherwise.
     """
 
     t: np.ndarray
@@ -31,6 +34,7 @@ class RunResult:
     T_rot: np.ndarray
     collisions: np.ndarray
     info: dict = field(default_factory=dict)
+    steady: dict | None = None
 
 
 # --------------------------------------------------------------------------------------------
@@ -208,7 +212,7 @@ CONTACT_KEYS = ("dt", "steps", "t_n", "k_n", "gamma_n", "k_t", "mu", "damping_ra
                 "contact_time_over_mean_free_time")
 
 #: info keys copied to the top level of meta.json.
-TOP_LEVEL_KEYS = ("engine", "seed", "wall_s", "compile_s", "particle_steps_per_s", "collisions_per_s")
+TOP_LEVEL_KEYS = ("engine", "seed", "wall_s", "compile_s", "particle_steps_per_s", "collisions_per_s", "resumed", "legs")
 
 
 def driven_meanfield_params(scene):

@@ -2,8 +2,11 @@ r"""Soft-sphere simulation of a scene: the paper's protocol, run in compiled chu
 
 ``run(scene)`` and ``run_batch(scenes)`` return ``roughgas.output.RunResult`` (t = 0 when
 inelasticity, friction and driving start). The physics is in ``roughgas.contact`` (contact
-law) and ``roughgas.integrator`` (velocity Verlet, kicks); this module chooses the numerics,
-prepares the initial state and drives the host loop.
+law) and ``roughgas.integrator`` (velocity Verlet, kicks); this module chooses the numerics
+(``prepare``), the initial state and the compiled chunk functions. The host side of a batch
+(capacities, re-allocation, checks) is the engine ``roughgas.engines.SoftSphere``, and the
+loop (equilibration, switch-on, chunks, checkpoints) the protocol driver ``roughgas.engines.run``;
+``run`` and ``run_batch`` here are thin wrappers over the two.
 
 Protocol (Cafiero & Luding): N discs on a lattice in the periodic box, Gaussian velocities
 from the seed rescaled to exactly ``initial_temperature`` (zero total momentum), spins from
@@ -39,8 +42,8 @@ benchmarks/simulator/ measures error against cost and is what justifies these ch
   density), grown by 1.5 on overflow (the chunk is then repeated); the buffer of active
   (touching) pairs that get the full contact law each step holds 0.04 N + 64 pairs (about
   4x the contacts at the default t_n), doubled on overflow; chunk_time duration / 20 (at
-  least one sample); checkpoint_interval: every chunk when a checkpoint_dir is given.
-  Equilibration is not checkpointed (a run interrupted there restarts from the lattice).
+  least one sample); checkpoint_interval: every chunk when a checkpoint_dir is given (in both
+  phases: a run interrupted in its equilibration resumes there).
 - dtype float64 (float32 is refused, not measured: it resolves positions to 6e-8 L, which in
   a paper-size box (L = 180 d) is 2.5% of one step's displacement v dt and 0.3% of a typical
   overlap, so energy would drift step by step).
@@ -51,13 +54,9 @@ an overlap beyond 5% of the diameter, a non-finite value, or capacity that canno
 
 from __future__ import annotations
 
-import io as _io
-import json
 import math
-import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import equinox as eqx
 import jax
@@ -67,10 +66,8 @@ import numpy as np
 from . import integrator as ig
 from ._config import JIT_OPTIONS
 from . import multistep as ms
-from . import neighbors as nb
 from ._validate import ParameterError
 from .contact import ContactLaw, contact_duration_factor, damping_ratio_from_restitution
-from .io import write_bytes_atomic
 from .output import RunResult
 
 __all__ = ["run", "run_batch", "SimulationError", "prepare", "lattice", "MAX_OVERLAP", "MIN_STEPS_PER_CONTACT"]
@@ -355,188 +352,23 @@ def _compiled(kind: str, cfg: ig.Config, example_args, *extra):
     return compiled, time.perf_counter() - t0
 
 
-# ----------------------------------------------------------------------------- host loop
+# ----------------------------------------------------------------------------- contact laws
 
 
-class _Engine:
-    """Holds the batched state, re-allocates the pair list on overflow and checks each chunk."""
-
-    def __init__(self, scenes, plan: Plan, progress: bool):
-        self.scenes = scenes
-        self.plan = plan
-        self.progress = progress
-        p = scenes[0].particles
-        self.n = p.N
-        self.box = p.box_length
-        self.diameter = p.diameter
-        self.compile_s = 0.0
-        self.run_s = 0.0
-        self.particle_steps = 0
-        self.reallocations = 0
-        self.max_overlap = 0.0
-        self.t_n = plan.contact_time
-        # active (touching) pairs: ~nu t_n / 2 = 1% of N at the default t_n; 4% + 64 leaves room
-        self.active_capacity = int(math.ceil(DEFAULT_ACTIVE_FRACTION * self.n)) + 64
-        # a window's fine-step subsystem: ~4% of the discs and ~3% pairs per disc at the default
-        # numerics (phi = 0.34); grown when a window overflows (it is then redone uniformly)
-        windowed = plan.stepping == "windowed"
-        self.window_particles = int(math.ceil(DEFAULT_WINDOW_FRACTION * self.n)) + 64 if windowed else 0
-        self.window_pairs = self.window_particles
-        self.window_reallocations = 0
-        self.stepping = plan.stepping
-        self.laws = [
-            ContactLaw.from_restitution(
-                s.collision.normal_restitution, s.collision.max_tangential_restitution, s.collision.friction,
-                plan.contact_time, p.mass, p.inertia_factor,
-            )
-            for s in scenes
-        ]
-        law_eq = ContactLaw.from_restitution(1.0, -1.0, math.inf, plan.contact_time, p.mass, p.inertia_factor)
-        self.law_eq = law_eq
-        kdt = plan.kick_interval * plan.dt
-        self.params_eq = _stack([ig.Params(law_eq, 0.0, plan.dt, kdt) for _ in scenes])
-        self.params_run = _stack([ig.Params(law, s.driving.xi0, plan.dt, kdt) for law, s in zip(self.laws, scenes)])
-        self.keys = jnp.stack([_drive_key(s.protocol.seed) for s in scenes])
-
-    def config(self, spec: nb.NeighborSpec) -> ig.Config:
-        return ig.Config(spec=spec, local_cells=self.plan.local_cells, active_capacity=self.active_capacity,
-                         window_particles=self.window_particles, window_pairs=self.window_pairs,
-                         **self.plan.cfg_partial)
-
-    def min_pairs(self) -> float:
-        p = self.scenes[0].particles
-        n_density = p.N / self.box**2
-        cut = p.diameter + self.plan.skin
-        chi = (1 - 7 * p.area_fraction / 16) / (1 - p.area_fraction) ** 2
-        if self.plan.neighbor_capacity is not None:
-            return 0.5 * self.plan.neighbor_capacity
-        return 1.5 * 0.5 * n_density * math.pi * (cut**2 - (0.9 * p.diameter) ** 2) * chi
-
-    def allocate(self, positions, pair_capacity=None, cell_capacity=None) -> nb.NeighborSpec:
-        spec = None
-        for pos in positions:
-            s, _ = nb.allocate(pos, self.box, self.diameter, self.plan.skin, pair_capacity=pair_capacity,
-                               cell_capacity=cell_capacity, min_pairs_per_particle=self.min_pairs())
-            if spec is None or s.pair_capacity > spec.pair_capacity:
-                spec = s
-        return spec
-
-    def initial_state(self) -> ig.State:
-        cap = None
-        if self.plan.neighbor_capacity is not None:
-            cap = int(math.ceil(0.5 * self.plan.neighbor_capacity * self.n))
-        pos = lattice(self.n, self.box, self.diameter)
-        spec = self.allocate([jnp.asarray(pos)], pair_capacity=cap)
-        self.cfg = self.config(spec)
-        init = _helper("init", self.cfg)
-        states = []
-        for s in self.scenes:
-            v, w = _initial_velocities(s, s.protocol.seed)
-            states.append(init(jnp.asarray(pos), jnp.asarray(v), jnp.asarray(w), self.eq_params_one()))
-        return _stack(states)
-
-    def eq_params_one(self) -> ig.Params:
-        return jax.tree_util.tree_map(lambda x: x[0], self.params_eq)
-
-    def reallocate(self, state: ig.State, grow: bool, needed: int = 0) -> ig.State:
-        """The same physical state with a pair list of (larger) capacity, history carried.
-
-        ``needed``: the pair count an overflowing build found (its n_pairs counts them all).
-        """
-        old = self.cfg.spec
-        cap = max(int(1.5 * old.pair_capacity), int(1.5 * needed) + 16) if grow else old.pair_capacity
-        cell = old.cell_capacity + (1 if grow else 0)
-        if grow:
-            self.active_capacity = 2 * self.active_capacity
-        spec = nb.NeighborSpec(old.n_particles, old.box, old.cutoff, old.n_cells, cell, cap)
-        self.cfg = self.config(spec)
-        builder = _helper("rebuild", self.cfg)
-        # _rebuild carries history from the old list; pad the old arrays to the new length first
-        return builder(_pad_pairs(state, cap))
-
-    def _call(self, kind, state, args, extra=()):
-        fn, c = _compiled(kind, self.cfg, (state, *args), *extra)
-        self.compile_s += c
-        t0 = time.perf_counter()
-        out = fn(state, *args)
-        jax.block_until_ready(out)
-        return out, time.perf_counter() - t0
-
-    def chunk(self, kind, state, n, t_now):
-        """Advance (equilibration steps or production samples), repeating on overflow."""
-        for _attempt in range(20):
-            clean = eqx.tree_at(lambda z: (z.overflow, z.max_overlap), state,
-                                (jnp.zeros_like(state.overflow), jnp.zeros_like(state.max_overlap)))
-            if kind == "equilibrate":
-                args = (self.params_eq, jnp.asarray(n, jnp.int32), jnp.asarray(self.plan.kick_interval, jnp.int32))
-                out, wall = self._call(kind, clean, args)
-                new, obs = out, None
-                steps = n
-            else:
-                k = self.plan.kick_interval
-                args = (self.params_run, self.keys, jnp.asarray(n, jnp.int32),
-                        jnp.asarray(self.plan.steps_per_sample // k, jnp.int32), jnp.asarray(k, jnp.int64))
-                (new, obs), wall = self._call(kind, clean, args, (self.plan.samples_per_chunk,))
-                steps = n * self.plan.steps_per_sample
-            if bool(jnp.any(new.overflow)):
-                self.reallocations += 1
-                state = self.reallocate(state, grow=True, needed=int(jnp.max(new.pairs.n_pairs)))
-                continue
-            self.run_s += wall
-            self.particle_steps += steps * self.n * len(self.scenes)
-            self.check(new, t_now + steps * self.plan.dt)
-            self.resize_windows(new)
-            return new, obs
-        raise SimulationError("neighbour list kept overflowing after 20 re-allocations")
-
-    def resize_windows(self, state: ig.State):
-        """Grow the window capacities after a chunk in which a window overflowed (it was redone
-        with uniform steps, so the chunk is exact; growing only restores the speed).
-
-        When more than ``MAX_WINDOW_FRACTION`` of the discs need fine steps (dense or hot
-        scenes), windows cannot pay for their O(N) bookkeeping: the run continues uniformly.
-        """
-        if self.window_particles == 0:
-            return
-        peak = np.asarray(state.active_peak).reshape(-1, 2).max(axis=0)
-        if peak[0] > MAX_WINDOW_FRACTION * self.n:
-            self.window_particles = self.window_pairs = 0
-            self.stepping = f"uniform (windows stopped: {peak[0] / self.n:.0%} of the discs needed fine steps)"
-        elif peak[0] > self.window_particles or peak[1] > self.window_pairs:
-            self.window_reallocations += 1
-            self.window_particles = max(self.window_particles, int(1.25 * peak[0]) + 16)
-            self.window_pairs = max(self.window_pairs, int(1.25 * peak[1]) + 16)
-        else:
-            return
-        self.cfg = self.config(self.cfg.spec)
-
-    def check(self, state: ig.State, t: float):
-        finite = all(bool(jnp.all(jnp.isfinite(x))) for x in (state.position, state.velocity, state.spin))
-        ov = float(jnp.max(state.max_overlap))
-        self.max_overlap = max(self.max_overlap, ov)
-        spc = self.plan.steps_per_contact
-        if not finite:
-            raise SimulationError(
-                f"non-finite positions or velocities by t = {t:.4g}: the time step is too large for the contact "
-                f"(steps_per_contact = {spc:.3g}) or the contact too soft (contact_time = {self.t_n:.3g})"
-            )
-        if ov > MAX_OVERLAP:
-            raise SimulationError(
-                f"an overlap reached {ov:.1%} of the diameter (limit {MAX_OVERLAP:.0%}) by t = {t:.4g}: the contact "
-                f"is too soft for the temperature (lower [numerics] contact_time = {self.t_n:.3g}) or the time step "
-                f"too large (raise steps_per_contact = {spc:.3g})"
-            )
-
-    def bar(self, done: float, total: float, label: str):
-        if not self.progress:
-            return
-        frac = min(1.0, done / total) if total > 0 else 1.0
-        width = 30
-        fill = int(round(frac * width))
-        sys.stderr.write(f"\r{label} [{'#' * fill}{'.' * (width - fill)}] {100 * frac:5.1f}%")
-        if frac >= 1.0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+def contact_laws(scenes, plan: Plan):
+    """(one ContactLaw per scene, the equilibration law): the soft contact mapped onto each
+    scene's (r_n, r_t^m, mu) at the plan's contact time, and the elastic smooth law (r_n = 1,
+    r_t^m = -1, mu = inf) of the equilibration."""
+    p = scenes[0].particles
+    laws = [
+        ContactLaw.from_restitution(
+            s.collision.normal_restitution, s.collision.max_tangential_restitution, s.collision.friction,
+            plan.contact_time, p.mass, p.inertia_factor,
+        )
+        for s in scenes
+    ]
+    law_eq = ContactLaw.from_restitution(1.0, -1.0, math.inf, plan.contact_time, p.mass, p.inertia_factor)
+    return laws, law_eq
 
 
 def _pad_pairs(state: ig.State, capacity: int) -> ig.State:
@@ -571,167 +403,29 @@ def _switch_on(state: ig.State) -> ig.State:
     )
 
 
-# ----------------------------------------------------------------------------- checkpoints
-
-_CKPT = "checkpoint.npz"
-
-
-def _scene_text(scenes) -> str:
-    return "\n".join(s.to_toml() for s in scenes)
-
-
-def _save_checkpoint(directory, eng: _Engine, state, samples, done: int):
-    leaves = jax.tree_util.tree_leaves(state)
-    meta = {
-        "scenes": _scene_text(eng.scenes),
-        "done_samples": done,
-        "pair_capacity": eng.cfg.spec.pair_capacity,
-        "cell_capacity": eng.cfg.spec.cell_capacity,
-        "active_capacity": eng.active_capacity,
-        "window_capacity": [eng.window_particles, eng.window_pairs],
-        "window_reallocations": eng.window_reallocations,
-        "stepping": eng.stepping,
-        "reallocations": eng.reallocations,
-        "max_overlap": eng.max_overlap,
-    }
-    arrays = {f"leaf{i}": np.asarray(x) for i, x in enumerate(leaves)}
-    arrays.update({f"obs_{k}": np.asarray(v) for k, v in samples.items()})
-    buf = _io.BytesIO()
-    np.savez(buf, meta=np.asarray(json.dumps(meta)), **arrays)
-    write_bytes_atomic(Path(directory) / _CKPT, buf.getvalue())
-
-
-def _load_checkpoint(directory, eng: _Engine):
-    path = Path(directory) / _CKPT
-    if not path.is_file():
-        return None
-    with np.load(path) as data:
-        meta = json.loads(str(data["meta"]))
-        if meta["scenes"] != _scene_text(eng.scenes):
-            raise ParameterError(f"checkpoint {path} belongs to a different scene; remove it or use another checkpoint_dir")
-        leaves = [data[f"leaf{i}"] for i in range(sum(1 for k in data.files if k.startswith("leaf")))]
-        samples = {k[4:]: data[k] for k in data.files if k.startswith("obs_")}
-    old = eng.cfg.spec
-    spec = nb.NeighborSpec(old.n_particles, old.box, old.cutoff, old.n_cells, meta["cell_capacity"], meta["pair_capacity"])
-    eng.active_capacity = meta["active_capacity"]
-    eng.window_particles, eng.window_pairs = meta["window_capacity"]
-    eng.window_reallocations = meta["window_reallocations"]
-    eng.stepping = meta["stepping"]
-    eng.cfg = eng.config(spec)
-    eng.reallocations = meta["reallocations"]
-    eng.max_overlap = meta["max_overlap"]
-    b = len(eng.scenes)
-    init, _ = ig.make_stepper(eng.cfg)
-    z = jnp.zeros((eng.n, 2))
-    template = jax.eval_shape(lambda: _stack([init(z, z, jnp.zeros(eng.n), eng.eq_params_one())] * b))
-    treedef = jax.tree_util.tree_structure(template)
-    state = jax.tree_util.tree_unflatten(treedef, [jnp.asarray(x) for x in leaves])
-    return state, samples, int(meta["done_samples"])
-
-
 # ----------------------------------------------------------------------------- public API
 
 
-def _run_scenes(scenes, progress=False, checkpoint_dir=None, resume=False) -> list[RunResult]:
-    t_start = time.perf_counter()
-    plan = prepare(scenes)
-    eng = _Engine(scenes, plan, progress)
-    state = eng.initial_state()
-    b = len(scenes)
-    loaded = _load_checkpoint(checkpoint_dir, eng) if (resume and checkpoint_dir is not None) else None
-    if loaded is not None:
-        state, samples, done = loaded
-    else:
-        # equilibration: elastic smooth gas, no driving
-        n_eq = plan.equilibration_steps
-        eq_chunk = max(1, int(math.ceil(n_eq / DEFAULT_CHUNKS))) if n_eq else 0
-        done_eq = 0
-        while done_eq < n_eq:
-            n = min(eq_chunk, n_eq - done_eq)
-            state, _ = eng.chunk("equilibrate", state, n, -scenes[0].protocol.equilibration_time + done_eq * plan.dt)
-            done_eq += n
-            eng.bar(done_eq, n_eq, "equilibrate")
-        state = _switch_on(state)
-        obs0 = _helper("observables", eng.cfg)(state, eng.params_run)
-        samples = {k: np.asarray(v)[:, None] for k, v in obs0.items()}
-        done = 0
-    chunks_since = 0
-    while done < plan.n_samples:
-        n = min(plan.samples_per_chunk, plan.n_samples - done)
-        state, obs = eng.chunk("advance", state, n, done * plan.steps_per_sample * plan.dt)
-        samples = {k: np.concatenate([samples[k], np.asarray(obs[k])[:, :n]], axis=1) for k in samples}
-        done += n
-        chunks_since += 1
-        eng.bar(done, plan.n_samples, "simulate")
-        if checkpoint_dir is not None and (chunks_since >= plan.checkpoint_every or done == plan.n_samples):
-            _save_checkpoint(checkpoint_dir, eng, state, samples, done)
-            chunks_since = 0
-    wall = time.perf_counter() - t_start
-    t = np.arange(plan.n_samples + 1) * plan.steps_per_sample * plan.dt
-    results = []
-    rebuilds = np.asarray(state.rebuilds)
-    for k, s in enumerate(scenes):
-        law = eng.laws[k]
-        info = {
-            "engine": "soft-sphere",
-            "N": s.particles.N,
-            "seed": s.protocol.seed,
-            "wall_s": wall,
-            "compile_s": eng.compile_s,
-            "particle_steps_per_s": eng.particle_steps / eng.run_s if eng.run_s > 0 else float("nan"),
-            "batch_size": b,
-            "dt": plan.dt,
-            "steps": plan.n_samples * plan.steps_per_sample,
-            "equilibration_steps": plan.equilibration_steps,
-            "steps_per_contact": plan.steps_per_contact,
-            "contact_time": plan.contact_time,
-            "contact_time_over_mean_free_time": plan.contact_time / plan.mean_free_time,
-            "kick_interval_steps": plan.kick_interval,
-            "sampling": "right after a driving kick",
-            **law.describe(),
-            "skin": plan.skin,
-            "pair_capacity": eng.cfg.spec.pair_capacity,
-            "cell_capacity": eng.cfg.spec.cell_capacity,
-            "active_capacity": eng.active_capacity,
-            "stepping": eng.stepping,
-            "window_capacity": [eng.window_particles, eng.window_pairs],
-            "window_reallocations": eng.window_reallocations,
-            "window_fallbacks": int(np.asarray(state.fallbacks)[k]),
-            "window_peak": [int(x) for x in np.asarray(state.active_peak)[k]],
-            "neighbor_reallocations": eng.reallocations,
-            "neighbor_rebuilds": int(rebuilds[k]),
-            "max_overlap": eng.max_overlap,
-            "observables": {
-                "T_tr_local": samples["T_tr_local"][k],
-                "T_tr_local_cells": plan.local_cells,
-                "momentum": samples["momentum"][k],
-                "E_elastic": samples["E_elastic"][k],
-            },
-        }
-        results.append(
-            RunResult(t=t, T_tr=samples["T_tr"][k], T_rot=samples["T_rot"][k],
-                      collisions=samples["collisions"][k].astype(float), info=info)
-        )
-    return results
-
-
-def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = False) -> RunResult:
+def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = False, **kwargs) -> RunResult:
     """Simulate one scene with the paper's protocol; samples every ``sample_interval``.
 
     Args:
         scene: a ``roughgas.scenes.Scene``.
-        progress: print a text progress bar on stderr.
+        progress: progress bars on stderr.
         checkpoint_dir: write ``checkpoint.npz`` there (atomically) every checkpoint_interval.
-        resume: continue from the checkpoint in ``checkpoint_dir`` if there is one; the
-            trajectory is the one an uninterrupted run with the same seed produces.
+        resume: continue from the checkpoint in ``checkpoint_dir``; the trajectory is the one an
+            uninterrupted run with the same seed produces. Refused (ParameterError) when there is
+            none or it is another run's (``roughgas.engines.run``).
+        kwargs: the driver's ``allow_large`` and ``on_checkpoint`` (``roughgas.engines.run``).
 
     Returns a RunResult: t [time] from 0 (switch-on) to duration, T_tr, T_rot [energy],
     collisions (cumulative new contacts since t = 0), info (module docstring keys).
     """
-    return _run_scenes([scene], progress=progress, checkpoint_dir=checkpoint_dir, resume=resume)[0]
+    return run_batch([scene], progress=progress, checkpoint_dir=checkpoint_dir, resume=resume, **kwargs)[0]
 
 
-def run_batch(scenes, *, progress: bool = False, checkpoint_dir=None, resume: bool = False) -> list[RunResult]:
+def run_batch(scenes, *, progress: bool = False, checkpoint_dir=None, resume: bool = False,
+              **kwargs) -> list[RunResult]:
     """Simulate scenes that share N and numerics as one vmapped batch (one compilation).
 
     r_n, r_t^m, mu, xi0 and the seed may differ. With contact_time unset the batch uses the
@@ -740,4 +434,6 @@ def run_batch(scenes, *, progress: bool = False, checkpoint_dir=None, resume: bo
     scenes = list(scenes)
     if not scenes:
         return []
-    return _run_scenes(scenes, progress=progress, checkpoint_dir=checkpoint_dir, resume=resume)
+    from .engines import SoftSphere, run as drive  # the engine lives above this module (roughgas.engines)
+
+    return drive(SoftSphere(), scenes, progress=progress, checkpoint_dir=checkpoint_dir, resume=resume, **kwargs)

@@ -16,8 +16,8 @@ the device count and sharded along its one axis with ``jax.sharding.NamedShardin
 jitted vmapped function then runs each shard on its own device. Results do not depend on the
 device count (each grid point's computation is the same; tests/test_sweep.py checks it).
 
-``simulate_batch`` runs a list of scenes with the simulator (``roughgas.simulate.run_batch``
-when the engine provides it, else one ``run`` per scene) and tabulates the measured steady
+``simulate_batch`` runs a list of scenes as one batch with an engine of ``roughgas.engines``
+(by name, with its knobs) and tabulates the measured steady
 state next to the MF prediction for each scene.
 """
 
@@ -44,6 +44,9 @@ _FIELDS = {"rn": "normal_restitution", "rtm": "max_tangential_restitution", "mu"
            "q": "inertia_factor"}
 
 _TRACES = {"steady": 0, "curves": 0}
+
+#: keywords of ``simulate_batch`` that go to the driver (``roughgas.engines.run``); the rest are engine knobs.
+_DRIVER_OPTIONS = ("progress", "checkpoint_dir", "resume", "allow_large", "on_checkpoint")
 
 
 def trace_counts() -> dict:
@@ -234,24 +237,15 @@ def simulate_batch(scenes, *, engine: str = "soft", closure="paper", steady_from
     name, N, rn, rtm, mu; measured T_tr, T_rot, R (means over the window t >= t_0 +
     steady_from (t_end - t_0)); the MF curve of ``closure`` started from the run's first
     sample, averaged over the same window (T_tr_MF, R_MF), and the ratios measured / MF; the MF
-    steady state (T_tr_eq_MF, R_eq_MF). The MF driving is that of N particles, m xi0^2 (1 - 1/N). Uses the engine's
-    ``run_batch(scenes)`` when it has one (the engine batches, e.g. vmaps, the scenes), else
-    ``run(scene)`` for each scene in turn.
+    steady state (T_tr_eq_MF, R_eq_MF). The MF driving is that of N particles, m xi0^2 (1 - 1/N).
+    ``engine``: a name of ``roughgas.engines.engine_names()``; ``run_kwargs``: the engine's
+    knobs (e.g. method, dt_factor for "dsmc") and the driver's options (progress, ...).
     """
-    import importlib
+    from .engines import get_engine, run as drive
 
-    modules = {"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc"}
-    if engine not in modules:
-        raise ParameterError(f"engine = {engine!r}; allowed: {sorted(modules)}")
-    try:
-        mod = importlib.import_module(modules[engine])
-    except ModuleNotFoundError as exc:
-        raise ParameterError(f"engine {engine!r} ({modules[engine]}) is not available: {exc}") from None
+    options = {k: run_kwargs.pop(k) for k in _DRIVER_OPTIONS if k in run_kwargs}
     scenes = list(scenes)
-    if hasattr(mod, "run_batch"):
-        results = list(mod.run_batch(scenes, **run_kwargs))
-    else:
-        results = [mod.run(s, **run_kwargs) for s in scenes]
+    results = list(drive(get_engine(engine, **run_kwargs), scenes, **options))
     from .fit import driven_params
 
     closure = get_closure(closure)

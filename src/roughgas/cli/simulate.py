@@ -8,7 +8,6 @@ continues an interrupted run from its last checkpoint with the same trajectory.
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 
 HELP = """Simulate a randomly driven 2D gas of rough spheres and compare it with mean-field theory.
@@ -17,10 +16,6 @@ diameter, mass and k_B = 1 unless the scene says otherwise; times in sigma sqrt(
 Writes DIR/temperatures.csv (t,T_tr,T_rot,collisions[,T_tr_local]), DIR/meta.json (scene,
 contact parameters, timings, measured steady state with blocking errors, MF steady states)
 and DIR/temperatures.png (T/T^eq against t/t_c, simulation and MF theory)."""
-
-#: engine name -> module with ``run(scene, *, progress, checkpoint_dir, resume) -> RunResult``.
-ENGINES = {"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc"}
-
 
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="simulate a scene and write temperatures, meta.json and a plot",
@@ -33,23 +28,29 @@ def register(sub) -> None:
     p.add_argument("--stepping", choices=("windowed", "uniform"),
                    help="override [numerics] stepping of the soft engine: windowed (default: fine steps only "
                         "near contacts, same trajectory) or uniform (every disc every step)")
-    p.add_argument("--engine", choices=sorted(ENGINES), default="soft",
-                   help="soft: soft-sphere DEM (default); dsmc: direct simulation Monte Carlo")
+    p.add_argument("--engine", default="soft", metavar="NAME",
+                   help="simulation engine (roughgas.engines): soft = soft-sphere DEM (default), "
+                        "dsmc = direct simulation Monte Carlo")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: on when stderr is a terminal)")
-    p.add_argument("--resume", action="store_true", help="continue from the checkpoint in DIR")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from the checkpoint in DIR (refused if DIR has none or it is another run's)")
+    p.add_argument("--force-memory", action="store_true",
+                   help="run even when the estimated memory exceeds what the machine has available")
     p.set_defaults(func=run)
 
 
 def engine_run(name: str):
-    """The ``run`` function of engine ``name`` (ParameterError if it is not installed)."""
-    from .._validate import ParameterError
+    """``f(scene, *, progress, checkpoint_dir, resume, allow_large) -> RunResult``: engine ``name``
+    of the registry (``roughgas.engines``) under the protocol driver."""
+    from ..engines import get_engine, run as drive
 
-    try:
-        module = importlib.import_module(ENGINES[name])
-    except ModuleNotFoundError as exc:
-        raise ParameterError(f"--engine {name}: engine module {ENGINES[name]} is not available ({exc})") from None
-    return module.run
+    engine = get_engine(name)
+
+    def run_one(scene, **kwargs):
+        return drive(engine, [scene], **kwargs)[0]
+
+    return run_one
 
 
 def scene_with_overrides(args):
@@ -67,7 +68,8 @@ def run(args) -> int:
 
     scene = scene_with_overrides(args)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
-    result = engine_run(args.engine)(scene, progress=progress, checkpoint_dir=args.out, resume=args.resume)
+    result = engine_run(args.engine)(scene, progress=progress, checkpoint_dir=args.out, resume=args.resume,
+                                     allow_large=args.force_memory)
     meta = write_run(args.out, scene, result)
     s = meta["steady"]
     print(f"wrote {args.out}/temperatures.csv, meta.json, temperatures.png "
