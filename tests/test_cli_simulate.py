@@ -55,7 +55,7 @@ def test_overrides_and_engine_arguments(tmp_path, stand_in):
     assert (s.particles.N, s.protocol.duration, s.protocol.seed) == (100, 3.0, 11)
     assert s.numerics.stepping == "windowed"  # the default
     assert s.particles.area_fraction == 0.05  # the rest of the packaged scene is kept
-    assert call["checkpoint_dir"] == str(out) and call["resume"] is True and call["progress"] is False
+    assert call["checkpoint_dir"] == str(out) and call["resume"] is True and call["progress"].enabled is False
     meta = json.loads((out / "meta.json").read_text())
     assert meta["scene"]["particles"]["N"] == 100 and meta["seed"] == 11
     # steady window: t >= 1.5, where 2 - exp(-t) has relaxed to within 0.22 of 2: mean over the
@@ -70,9 +70,9 @@ def test_stepping_override(tmp_path, stand_in):
 
 def test_progress_defaults_to_off_when_stderr_is_not_a_terminal(tmp_path, stand_in):
     assert main(["simulate", "demo", "--out", str(tmp_path / "r"), "--duration", "1"]) == 0
-    assert stand_in.calls[0]["progress"] is False and stand_in.calls[0]["resume"] is False
+    assert stand_in.calls[0]["progress"].enabled is False and stand_in.calls[0]["resume"] is False
     assert main(["simulate", "demo", "--out", str(tmp_path / "r"), "--duration", "1", "--progress"]) == 0
-    assert stand_in.calls[1]["progress"] is True
+    assert stand_in.calls[1]["progress"].enabled is True
 
 
 @pytest.mark.parametrize(

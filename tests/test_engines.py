@@ -169,6 +169,16 @@ def test_size_guard_refuses_before_allocating(engine):
         run(get_engine(engine), [_scene(**{"particles.N": 10**12})])
 
 
+def test_progress_names_the_phases_with_rate_and_eta(capsys):
+    run(Toy(), [_scene()], progress=True)
+    err = capsys.readouterr().err
+    for label in ("preparing", "equilibrating", "driving", "collecting results"):
+        assert label in err, err
+    assert "time/s" in err and "3.0/3.0" in err  # rate in simulated time per second; all 3 time units done
+    run(Toy(), [_scene()], progress=False)
+    assert capsys.readouterr().err == ""
+
+
 def test_registry():
     assert {"soft", "dsmc"} <= set(engine_names())
     with pytest.raises(ParameterError, match="did you mean 'soft'"):

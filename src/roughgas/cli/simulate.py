@@ -64,13 +64,21 @@ def scene_with_overrides(args):
 
 
 def run(args) -> int:
-    from ..output import write_run
+    from .._progress import Progress
 
-    scene = scene_with_overrides(args)
-    progress = sys.stderr.isatty() if args.progress is None else args.progress
-    result = engine_run(args.engine)(scene, progress=progress, checkpoint_dir=args.out, resume=args.resume,
-                                     allow_large=args.force_memory)
-    meta = write_run(args.out, scene, result)
+    # one set of bars for the whole wait: imports, the engine's phases, then writing the outputs
+    bar = Progress(enabled=sys.stderr.isatty() if args.progress is None else args.progress, prefix="roughgas simulate")
+    bar.phase("starting (imports)")
+    try:
+        from ..output import write_run
+
+        scene = scene_with_overrides(args)
+        result = engine_run(args.engine)(scene, progress=bar, checkpoint_dir=args.out, resume=args.resume,
+                                         allow_large=args.force_memory)
+        bar.phase("writing (CSV, meta.json, plot with MF curves)")
+        meta = write_run(args.out, scene, result)
+    finally:
+        bar.close()
     s = meta["steady"]
     print(f"wrote {args.out}/temperatures.csv, meta.json, temperatures.png "
           f"(wall {meta.get('wall_s', float('nan')):.1f} s)")

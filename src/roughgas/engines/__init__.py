@@ -4,7 +4,7 @@ Layers (each imports only those below it)::
 
     cli, sweep            --engine NAME -> get_engine(NAME, **knobs) -> run(engine, scenes)
     engines.run           the protocol driver (_driver): equilibrate, switch on, chunks,
-                          checkpoints (_checkpoint), timing, progress (_progress), size guard
+                          checkpoints (_checkpoint), timing, progress (roughgas._progress), size guard
     engines.Engine        the contract (_base): prepare, initial_state, equilibrate, switch_on,
                           observe, drive, state_arrays, state_from_arrays, describe, fingerprint
     engines.SoftSphere,   the engines (_soft, _dsmc): host side of each method, registered

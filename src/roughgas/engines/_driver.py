@@ -22,7 +22,7 @@ from .._validate import ParameterError
 from ..output import RunResult, measured_steady_state
 from . import _checkpoint
 from ._base import REQUIRED_SAMPLES, Engine
-from ._progress import Progress
+from .._progress import Progress
 
 __all__ = ["run", "available_memory_bytes", "check_memory"]
 
@@ -75,7 +75,8 @@ def run(engine: Engine, scenes, *, progress: bool = False, checkpoint_dir=None, 
     Args:
         engine: an ``Engine`` instance (``get_engine(name, **knobs)``).
         scenes: scenes the engine accepts as one batch (its ``prepare`` says which).
-        progress: progress bars on stderr (phases, elapsed, rate, ETA).
+        progress: progress bars on stderr (phases, elapsed, rate, ETA), or a ``Progress`` the
+            caller continues (and closes) after the run, e.g. with the writing of the outputs.
         checkpoint_dir: write ``checkpoint.npz`` there (atomically) every plan.checkpoint_every
             chunks and at the end of each phase.
         resume: continue from the checkpoint in ``checkpoint_dir``; the trajectory is the one
@@ -90,7 +91,8 @@ def run(engine: Engine, scenes, *, progress: bool = False, checkpoint_dir=None, 
     if not scenes:
         raise ParameterError("run needs at least one scene")
     wall0 = time.perf_counter()
-    bar = Progress(enabled=progress, engine=engine.name)
+    own_bar = not isinstance(progress, Progress)
+    bar = Progress(enabled=progress, prefix=f"roughgas {engine.name}") if own_bar else progress
     bar.phase("preparing")
     plan = engine.prepare(scenes)
     check_memory(plan.memory_bytes, allow_large)
@@ -103,11 +105,11 @@ def run(engine: Engine, scenes, *, progress: bool = False, checkpoint_dir=None, 
     legs = []
     if resume:
         meta, arrays, samples = _checkpoint.load(checkpoint_dir, expect)
-        bar.phase("compiling")
+        bar.phase("restoring the checkpoint")
         state = engine.state_from_arrays(plan, arrays, meta["engine_meta"])
         eq_done, done, legs = meta["equilibration_chunks_done"], meta["samples_done"], meta["legs"]
     else:
-        bar.phase("compiling")
+        bar.phase("initial state")
         state = engine.initial_state(plan)
         eq_done, done, samples = 0, 0, None
     leg = {"started": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
@@ -130,12 +132,13 @@ def run(engine: Engine, scenes, *, progress: bool = False, checkpoint_dir=None, 
 
     if eq_done < n_eq:
         total_eq = float(sum(plan.equilibration_chunks))
-        bar.phase("equilibrating", total=total_eq, unit="time")
+        bar.phase("compiling, equilibrating", total=total_eq, unit="time")
         bar.update(float(sum(plan.equilibration_chunks[:eq_done])))
         while eq_done < n_eq:
             d = plan.equilibration_chunks[eq_done]
             state = engine.equilibrate(plan, state, d)
             eq_done += 1
+            bar.describe("equilibrating")
             bar.update(d)
             checkpoint(force=eq_done == n_eq)
     if samples is None:
@@ -144,16 +147,18 @@ def run(engine: Engine, scenes, *, progress: bool = False, checkpoint_dir=None, 
         missing = [k for k in REQUIRED_SAMPLES if k not in samples]
         if missing:
             raise TypeError(f"engine {engine.name!r}: observe() lacks the sample(s) {missing}")
-    bar.phase("driving", total=S, unit="samples")
-    bar.update(done)
+    t_run = np.atleast_2d(plan.sample_times)[0]
+    bar.phase("compiling, driving", total=float(t_run[-1]), unit="time")
+    bar.update(float(t_run[done]))
     while done < S:
         n = min(K, S - done)
         state, new = engine.drive(plan, state, n)
         samples = _append(samples, new, n)
+        bar.describe("driving")
+        bar.update(float(t_run[done + n] - t_run[done]))
         done += n
-        bar.update(n)
         checkpoint(force=done == S)
-    bar.phase("writing")
+    bar.phase("collecting results")
     info_list = engine.describe(plan, state)
     leg["wall_s"] = time.perf_counter() - wall0
     leg["to_chunk"] = eq_done + -(-done // K)
@@ -175,5 +180,6 @@ def run(engine: Engine, scenes, *, progress: bool = False, checkpoint_dir=None, 
                       collisions=np.asarray(samples["collisions"][k]).astype(np.int64), info=info)
         r.steady = measured_steady_state(r, N=scenes[k].particles.N)  # as meta.json's "steady" (write_run)
         results.append(r)
-    bar.close()
+    if own_bar:
+        bar.close()
     return results
