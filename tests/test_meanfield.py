@@ -529,6 +529,46 @@ def test_vmap_over_1000_parameter_sets_equals_loop():
     np.testing.assert_allclose(np.asarray(ss.T_tr_eq)[::4], ref, rtol=1e-13)
 
 
+@pytest.mark.parametrize("closure", ["constant", "paper", "coulomb"])
+def test_steady_state_of_batched_params_equals_per_element_calls(closure):
+    # Leaves with different leading shapes broadcast as numpy does: r_n (3, 1) against
+    # r_t^m (4,) gives a (3, 4) grid; xi0 = 0 in one row exercises the free-cooling zeros.
+    r_n = np.array([[0.5], [0.95], [0.8]])
+    rtm = np.array([-1.0, 0.0, 0.4, 1.0])
+    xi0 = np.array([[1.0], [0.0], [2.0]])
+    batch = mf.MeanFieldParams(r_n, rtm, 0.5, 0.34, xi0)
+    ss = mf.steady_state(batch, closure)
+    assert ss.T_tr_eq.shape == (3, 4)
+    for i in range(3):
+        for j in range(4):
+            one = mf.steady_state(mf.MeanFieldParams(r_n[i, 0], rtm[j], 0.5, 0.34, xi0[i, 0]), closure)
+            for name in ("R", "gamma", "T_tr_eq", "T_rot_eq", "t_c", "slow_rate", "fast_rate"):
+                # the same scalar arithmetic vmapped: equal up to round-off of batched kernels
+                np.testing.assert_allclose(getattr(ss, name)[i, j], getattr(one, name), rtol=1e-12, atol=1e-300,
+                                           err_msg=f"{name} at ({i}, {j})")
+    if closure == "constant":
+        # and against the closed form written out in this file (mu plays no role)
+        for j in range(4):
+            T_eq, R, _ = T_eq_closed_form(0.5, rtm[j], 0.34, 1.0)
+            np.testing.assert_allclose(float(ss.T_tr_eq[0, j]), T_eq, rtol=1e-12)
+
+
+def test_repr_shows_values():
+    p = params(r_n=0.95, rtm=0.4, mu=0.5)
+    text = repr(p)
+    assert "weak_f64" not in text and "normal_restitution=0.95" in text and "friction=0.5" in text
+    ss = steady(p)
+    text = repr(ss)
+    assert "weak_f64" not in text and "f64[" not in text
+    assert f"T_tr_eq={float(ss.T_tr_eq)!r}" in text  # the shortest round-trip repr
+    batched = repr(mf.MeanFieldParams(np.array([0.9, 0.95]), 0.4))
+    assert "normal_restitution=[0.9 , 0.95]" in batched or "normal_restitution=[0.9, 0.95]" in batched
+    # inside jit the fields are tracers: the repr must still work (equinox's form)
+    seen = []
+    jax.jit(lambda q: seen.append(repr(q)) or q.normal_restitution)(p)
+    assert "normal_restitution=" in seen[0]
+
+
 # ---------------------------------------------------------------- compilation
 def test_second_solve_with_new_values_does_not_recompile():
     compiles = []

@@ -1,8 +1,7 @@
 """DSMC throughput: collisions per second after compilation, single scenes and vmapped batches.
 
     python benchmarks/engines/throughput.py                 # the current engine: results/throughput.json
-    git show 51ac806:src/roughgas/dsmc.py > /tmp/dsmc_before.py
-    python benchmarks/engines/throughput.py --engine-file /tmp/dsmc_before.py --tag before
+    python benchmarks/engines/throughput.py --engine-rev 51ac806 --tag before
     XLA_FLAGS=--xla_cpu_multi_thread_eigen=false python benchmarks/engines/throughput.py --tag after_1thread
     python benchmarks/engines/throughput.py --table         # throughput_table.md from the JSON files
 
@@ -10,19 +9,23 @@ Each configuration runs once to compile, then REPEATS times timed (wall clock an
 time; the best of the repeats is kept, with the 1-minute load average at that moment: the
 machine is shared, so CPU time per collision is the steadier number). Scene:
 paper-fig2-rtm0.4 (r_n = 0.95, r_t^m = 0.4, mu = 0.5, phi = 0.34) for 10 time units, no
-equilibration; collisions counted over all scenes of the batch. ``--engine-file`` loads another
-version of roughgas/dsmc.py (the pre-change engine) as ``roughgas._dsmc_other``; its rows use
-its own default dt_factor.
+equilibration; collisions counted over all scenes of the batch. ``--engine-rev REV`` loads
+src/roughgas/dsmc.py as it was at git revision REV (the pre-change engine) as
+``roughgas._dsmc_other``; its rows use its own default dt_factor.
+
+Every engine is recorded by where its source came from, never by a temporary path: a
+revision as ``src/roughgas/dsmc.py@<commit>`` with the sha256 of that source, the installed
+engine as ``current`` with the checkout's commit and uncommitted src/ files (``machine``).
 
 ``--goal [FILE ...]``: the issue-5 metric, info["collisions_per_s"] (collisions over the driven
 chunks that did not compile, divided by their wall time) of ``run_batch`` at N = 11025, the
 median of GOAL_REPEATS runs, for one scene and (as a separate number) summed over a vmapped
-batch of 8; the engines (each FILE a version of roughgas/dsmc.py, "current" the installed one)
-run interleaved in one process so that they see the same machine load:
+batch of 8; the engines (each REV a git revision whose src/roughgas/dsmc.py is loaded,
+"current" the installed one, "sequential"/"ntc" the installed one with that method) run
+interleaved in one process so that they see the same machine load:
 
-    git show 46a5fe2:src/roughgas/dsmc.py > /tmp/dsmc_prev.py
-    python benchmarks/engines/throughput.py --goal /tmp/dsmc_prev.py current --tag 2cores
-    taskset -c 0 python benchmarks/engines/throughput.py --goal /tmp/dsmc_prev.py current --tag 1core
+    python benchmarks/engines/throughput.py --goal 46a5fe2 current --tag 2cores
+    taskset -c 0 python benchmarks/engines/throughput.py --goal 46a5fe2 current --tag 1core
     # -> results/throughput_goal_<tag>.json
     python benchmarks/engines/throughput.py --goal ntc sequential --tag methods   # the two methods
 """
@@ -30,38 +33,58 @@ run interleaved in one process so that they see the same machine load:
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib.util
 import json
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+from _machine import machine  # noqa: E402
 REPEATS = 3
 GOAL_REPEATS = 7
 CONFIGS = ((11025, 1), (11025, 8), (1000, 32), (2000, 1))  # (N, batch)
 
 
-def _engine(path, name="_dsmc_other"):
+ENGINE_SOURCE = "src/roughgas/dsmc.py"
+
+
+def _engine(rev, name="_dsmc_other"):
+    """(label, module): the installed dsmc (rev None) or ENGINE_SOURCE at git revision ``rev``.
+
+    The label names the source by commit and content hash, so a result file says which code
+    it measured on any machine."""
     import roughgas  # noqa: F401  (float64, package context for the relative imports)
 
-    if path is None:
+    if rev is None:
         from roughgas import dsmc
 
-        return dsmc
-    spec = importlib.util.spec_from_file_location(f"roughgas.{name}", path)
+        return "current", dsmc
+    commit = subprocess.run(["git", "rev-parse", "--short", f"{rev}^{{commit}}"], capture_output=True, text=True,
+                            cwd=HERE, check=True).stdout.strip()
+    source = subprocess.run(["git", "show", f"{commit}:{ENGINE_SOURCE}"], capture_output=True, cwd=HERE,
+                            check=True).stdout
+    label = f"{ENGINE_SOURCE}@{commit} (sha256 {hashlib.sha256(source).hexdigest()[:16]})"
+    with tempfile.NamedTemporaryFile("wb", suffix=".py", delete=False) as f:
+        f.write(source)
+    spec = importlib.util.spec_from_file_location(f"roughgas.{name}", f.name)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[f"roughgas.{name}"] = mod
     spec.loader.exec_module(mod)
-    return mod
+    os.unlink(f.name)
+    return label, mod
 
 
-def measure(path, tag):
+def measure(rev, tag):
     from roughgas.io import write_json_atomic
     from roughgas.scenes import load_scene
 
-    dsmc = _engine(path)
+    label, dsmc = _engine(rev)
     rows = []
     for N, B in CONFIGS:
         scenes = [load_scene("paper-fig2-rtm0.4").replace(**{
@@ -74,7 +97,7 @@ def measure(path, tag):
             res = dsmc.run_batch(scenes)
             wall, cpu = time.perf_counter() - w0, time.process_time() - c0
             coll = sum(int(r.collisions[-1]) for r in res)
-            row = {"tag": tag, "N": N, "batch": B, "dt_factor": res[0].info["dt_factor"],
+            row = {"tag": tag, "engine": label, "N": N, "batch": B, "dt_factor": res[0].info["dt_factor"],
                    "kick_sawtooth": res[0].info.get("kick_sawtooth"), "collisions": coll, "wall_s": wall,
                    "cpu_s": cpu, "collisions_per_s": coll / wall, "collisions_per_cpu_s": coll / cpu,
                    "loadavg": os.getloadavg()[0]}
@@ -82,10 +105,10 @@ def measure(path, tag):
                 best = row
         rows.append(best)
         print(best, flush=True)
-    write_json_atomic(HERE / "results" / f"throughput_{tag}.json", {"rows": rows})
+    write_json_atomic(HERE / "results" / f"throughput_{tag}.json", {"machine": machine(), "rows": rows})
 
 
-def goal(paths, tag):
+def goal(revs, tag):
     import statistics
 
     from roughgas.io import write_json_atomic
@@ -96,10 +119,10 @@ def goal(paths, tag):
 
     def entry(i, p):
         if p in ("sequential", "ntc"):  # the installed engine with that method
-            return p, types.SimpleNamespace(run_batch=functools.partial(_engine(None).run_batch, method=p))
-        return p, _engine(None if p == "current" else p, f"_dsmc_goal{i}")
+            return p, types.SimpleNamespace(run_batch=functools.partial(_engine(None)[1].run_batch, method=p))
+        return _engine(None if p == "current" else p, f"_dsmc_goal{i}")
 
-    engines = [entry(i, p) for i, p in enumerate(paths)]
+    engines = [entry(i, p) for i, p in enumerate(revs)]
     rows = []
     for B in (1, 8):
         scenes = [load_scene("paper-fig2-rtm0.4").replace(**{
@@ -119,7 +142,7 @@ def goal(paths, tag):
             rows.append(row)
             print(f"{p:30s} batch {B}: median {row['median_collisions_per_s']:.3g} collisions/s "
                   f"(runs {min(rates[p]):.3g}..{max(rates[p]):.3g}; load {min(loads):.1f}-{max(loads):.1f})", flush=True)
-    write_json_atomic(HERE / "results" / f"throughput_goal_{tag}.json", {"rows": rows})
+    write_json_atomic(HERE / "results" / f"throughput_goal_{tag}.json", {"machine": machine(), "rows": rows})
 
 
 def table():
@@ -143,17 +166,18 @@ def table():
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--engine-file", default=None)
+    ap.add_argument("--engine-rev", default=None, metavar="REV", help="git revision of src/roughgas/dsmc.py")
     ap.add_argument("--tag", default="after")
     ap.add_argument("--table", action="store_true")
-    ap.add_argument("--goal", nargs="+", metavar="FILE", default=None)
+    ap.add_argument("--goal", nargs="+", metavar="REV", default=None,
+                    help="engines: git revisions, 'current', 'sequential' or 'ntc'")
     a = ap.parse_args()
     if a.goal:
         goal(a.goal, a.tag)
     elif a.table:
         table()
     else:
-        measure(a.engine_file, a.tag)
+        measure(a.engine_rev, a.tag)
 
 
 if __name__ == "__main__":

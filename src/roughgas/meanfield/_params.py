@@ -20,6 +20,7 @@ import jax.numpy as jnp
 
 from .._validate import check_range
 from ..collision import CollisionRule, validate_collision_parameters
+from ._format import values_repr
 
 #: Densest packing of equal discs, pi / (2 sqrt 3).
 MAX_AREA_FRACTION = float(jnp.pi / (2.0 * jnp.sqrt(3.0)))
@@ -60,6 +61,9 @@ class MeanFieldParams(eqx.Module):
         check_range("driving_amplitude (xi0)", self.driving_amplitude, 0.0, jnp.inf, high_open=True)
         check_range("diameter", self.diameter, 0.0, jnp.inf, low_open=True, high_open=True)
         check_range("mass", self.mass, 0.0, jnp.inf, low_open=True, high_open=True)
+
+    def __repr__(self) -> str:
+        return values_repr(self)
 
     def broadcast(self) -> "MeanFieldParams":
         """All fields broadcast to one common shape (so ``jax.vmap`` can map every field)."""

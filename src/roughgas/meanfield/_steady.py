@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from ._closures import Closure, get_closure
+from ._format import values_repr
 from ._params import MeanFieldParams, collision_frequency, pair_correlation, rate_prefactor
 
 
@@ -61,6 +62,9 @@ class SteadyState(eqx.Module):
     slow_rate: jnp.ndarray
     fast_rate: jnp.ndarray
 
+    def __repr__(self) -> str:
+        return values_repr(self)
+
     def as_dict(self) -> dict:
         """Plain-float dictionary (for JSON); requires unbatched, concrete values."""
         return {k: float(v) for k, v in vars(self).items()}
@@ -79,6 +83,10 @@ def steady_state(params: MeanFieldParams, closure: Closure | str = "paper") -> S
     Compiled once per closure and parameter shapes (``eqx.filter_jit``; a closure name is a
     static argument), so repeated calls do not re-dispatch its many small operations.
 
+    Batched parameters (fields with leading axes, broadcast against each other as numpy
+    does) give a SteadyState whose fields have the broadcast shape: the scalar computation
+    is vmapped over the flattened batch (the Jacobian of the linearisation is per set).
+
     The rates are homogeneous of degree 3/2 in the temperatures, so the Jacobian at
     (T_tr^eq, R T_tr^eq) is sqrt(T_tr^eq) times the Jacobian at (1, R): the rates are
     computed that way, which stays finite in the limits below. Degenerate cases (no NaN):
@@ -91,6 +99,16 @@ def steady_state(params: MeanFieldParams, closure: Closure | str = "paper") -> S
       paper_rate = slow_rate = 0, fast_rate = inf where a second mode relaxes (else 0).
     """
     closure = get_closure(closure)
+    shape = jnp.broadcast_shapes(*(jnp.shape(x) for x in jax.tree_util.tree_leaves(params)))
+    if shape == ():
+        return _scalar_steady_state(params, closure)
+    flat = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, shape).reshape(-1), params)
+    out = jax.vmap(lambda p: _scalar_steady_state(p, closure))(flat)
+    return jax.tree_util.tree_map(lambda x: x.reshape(shape), out)
+
+
+def _scalar_steady_state(params: MeanFieldParams, closure: Closure) -> SteadyState:
+    """``steady_state`` for one parameter set (every field a scalar)."""
     R = closure.steady_ratio(params)
     gamma = dissipation_coefficient(params, R, closure)
     G = rate_prefactor(params)
