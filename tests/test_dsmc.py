@@ -184,6 +184,17 @@ def test_coulomb_closure_closer_to_dsmc_than_paper_closure(paper_runs):
     assert np.sum(err["coulomb"][:, 1] ** 2) < np.sum(err["paper"][:, 1] ** 2)
     assert np.max(np.abs(err["coulomb"][:, 0])) < np.max(np.abs(err["paper"][:, 0]))
     assert np.sqrt(np.mean(err["coulomb"][:, 0] ** 2)) < np.sqrt(np.mean(err["paper"][:, 0] ** 2))
+    # The README's absolute figures: the coulomb closure within 1% (T_tr) and 6% (R) of DSMC
+    # on every set (benchmarks/engines/table.md, 4 seeds: largest 0.83% and 5.7%). These are
+    # bounds on the closure's systematic error; this run (one seed of the same size) measures
+    # it with a statistical error s (the blocking error of DSMC's T_tr or R, relative: 0.07-0.2%,
+    # asserted below 0.25%), so each set is allowed the bound plus 3 s (fig2-rtm1 sits at
+    # -0.96% in T_tr with this seed, against -0.83% over 4 seeds).
+    for name, e, m in rows:
+        s_T, s_R = m["T_tr_err"] / m["T_tr"], m["R_err"] / m["R"]
+        assert s_T < 0.0025 and s_R < 0.0025, (name, s_T, s_R)
+        assert abs(e["coulomb"][0]) < 0.01 + 3 * s_T, (name, e["coulomb"][0], s_T)
+        assert abs(e["coulomb"][1]) < 0.06 + 3 * s_R, (name, e["coulomb"][1], s_R)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -122,5 +122,19 @@ def test_sequential_and_ntc_steady_states_agree():
         tol_R = 4 * math.hypot(ma["R_err"], mb["R_err"]) + 0.005 * mb["R"]
         assert abs(ma["T_tr"] - mb["T_tr"]) < tol_T, (name, ma["T_tr"], mb["T_tr"], tol_T)
         assert abs(ma["R"] - mb["R"]) < tol_R, (name, ma["R"], mb["R"], tol_R)
-        # and the same collision frequency per particle (both Enskog nu at their T_tr)
         assert a.info["method"] == "sequential" and b.info["method"] == "ntc"
+        # and the same collision frequency per particle at the same temperature: nu / sqrt(T_tr)
+        # (nu scales as sqrt(T_tr) in both). Over the steady window each method counts
+        # C ~ 0.8-1.2e5 collisions; as Poisson counts their ratio has relative sd
+        # sqrt(1/C_a + 1/C_b) (~0.4-0.5%); nu / sqrt(T_tr) adds half the relative error of each T_tr. 4 sd of both.
+        counts = []
+        for r, m in ((a, ma), (b, mb)):
+            mask = r.t >= m["window"][0]
+            counts.append(float(r.collisions[mask][-1] - r.collisions[mask][0]))
+        nu_a = ma["collision_frequency"] / math.sqrt(ma["T_tr"])
+        nu_b = mb["collision_frequency"] / math.sqrt(mb["T_tr"])
+        sd = math.sqrt(1 / counts[0] + 1 / counts[1]
+                       + (0.5 * ma["T_tr_err"] / ma["T_tr"]) ** 2 + (0.5 * mb["T_tr_err"] / mb["T_tr"]) ** 2)
+        assert abs(nu_a / nu_b - 1) < 4 * sd, (name, nu_a, nu_b, sd)
+        print(f"{name}: nu/sqrt(T) sequential {nu_a:.5f}, ntc {nu_b:.5f}, ratio - 1 = {nu_a / nu_b - 1:+.2e} "
+              f"(sd {sd:.1e}, counts {counts[0]:.3g}, {counts[1]:.3g})")

@@ -9,15 +9,30 @@ import time
 
 import numpy as np
 import pytest
+from scipy import integrate
 
 from roughgas import ParameterError
 from roughgas import sweep as S
-from roughgas.collision import CollisionRule, impact_averaged_tangential_restitution
 from roughgas.meanfield import MeanFieldParams, solve
 
 RN = np.array([0.5, 0.95])
 RTM = np.linspace(-1.0, 1.0, 5)
 MU = np.array([0.1, 0.5, np.inf])
+
+
+def impact_average_by_quadrature(rn, rtm, mu, q=0.4):
+    """<r_t> = int_0^1 min(r_t^m, r_t^C(s)) ds over the impact parameter s = b/sigma (uniform
+    under molecular chaos), r_t^C(s) = -1 + mu (1 + r_n)(1 + 1/q) sqrt(1 - s^2)/s: the rule
+    itself with rotation ignored in the sliding test (|g_n|/|g_ct| = cot gamma, sin gamma = s),
+    integrated numerically (not the closed form the code uses)."""
+    if mu == math.inf:
+        return rtm
+    K = mu * (1 + rn) * (1 + 1 / q)
+    f = lambda s: min(rtm, -1 + K * math.sqrt(1 - s * s) / s) if s > 0 else rtm  # noqa: E731
+    kink = 1 / math.sqrt(1 + ((1 + rtm) / K) ** 2)  # r_t^C(kink) = r_t^m
+    val, err = integrate.quad(f, 0.0, 1.0, points=[kink], epsabs=1e-14, epsrel=1e-13, limit=200)
+    assert err < 1e-12
+    return val
 
 
 @pytest.fixture(scope="module")
@@ -26,21 +41,22 @@ def small():
 
 
 def test_grid_matches_closed_forms(small):
-    # Independent of meanfield.steady_state: R = q(1+r_t)/(1+2q-r_t) with the paper's <r_t>,
-    # the 2D gamma in the paper's printed style, and T_tr^eq = (xi0^2/(4 sqrt(pi) sigma n chi gamma))^(2/3).
+    # Independent of meanfield.steady_state and of collision.py: the paper's <r_t> by
+    # quadrature of the rule over impact parameter, R = q(1+r_t)/(1+2q-r_t), the 2D gamma in the paper's printed style, and T_tr^eq = (xi0^2/(4 sqrt(pi) sigma n chi gamma))^(2/3).
     phi, q = 0.34, 0.4
     n = 4 * phi / math.pi
     chi = (1 - 7 * phi / 16) / (1 - phi) ** 2
     for i, rn in enumerate(RN):
         for j, rtm in enumerate(RTM):
             for k, mu in enumerate(MU):
-                rt = float(impact_averaged_tangential_restitution(CollisionRule(rn, rtm, mu)))
+                rt = impact_average_by_quadrature(rn, rtm, mu)
                 R = q * (1 + rt) / (1 + 2 * q - rt)
                 gamma = (1 - rn**2) / 4 + (1 + rt) * (6 - rt) / 98 - 5 * (1 + rt) ** 3 / (98 * (9 - 5 * rt))
                 T_eq = (1.0 / (4 * math.sqrt(math.pi) * n * chi * gamma)) ** (2 / 3)
-                # Closed forms in float64: agreement to rounding (1e-12 relative).
-                assert small["r_t_eff"][i, j, k] == pytest.approx(rt, rel=1e-12, abs=1e-14)
-                assert small["R"][i, j, k] == pytest.approx(R, rel=1e-12, abs=1e-14)
+                # Quadrature to ~1e-13 absolute (its error estimate is asserted < 1e-12), closed
+                # forms in float64: agreement to 1e-11 (r_t, R) and 1e-10 (T_tr^eq).
+                assert small["r_t_eff"][i, j, k] == pytest.approx(rt, rel=1e-11, abs=1e-11)
+                assert small["R"][i, j, k] == pytest.approx(R, rel=1e-11, abs=1e-11)
                 assert small["T_tr_eq"][i, j, k] == pytest.approx(T_eq, rel=1e-10)
 
 
