@@ -279,7 +279,7 @@ def findings(results):
                    f"is not Gaussian: its R sits ~2% below q(1+r_t)/(1+2q-r_t), late R sim/MF = {d1['late_R_ratio']:.3f}); "
                    f"the soft-sphere gas gives {s1['fitA_rtm']:.3f} +- {s1['fitA_se']:.3f} with a larger T_tr discrepancy "
                    f"(rms {s1['rms_log_T_tr']:.3f}, late T_tr sim/MF = {s1['late_T_tr_ratio']:.3f}: collective flow in the "
-                   f"randomly driven gas raises the global T_tr, PHYSICS.md).\n")
+                   f"randomly driven gas raises the global T_tr, docs/physics.md#beyond-the-mean-field).\n")
     rows = [r for r in results.get("dsmc", {}).get("rows", []) if r["scene"].startswith("paper-fig2-")]
     if rows:
         txt = ", ".join(f"{_g(r['rtm'])} -> {r['fitA_rtm']:.2f} (rms {r['rms_log_T_tr']:.3f})" for r in rows)

@@ -16,7 +16,7 @@
 #
 # Curves T_tr(t), T_rot(t) of the mean-field (MF) theory (Cafiero & Luding, eq. (1) for D = 2),
 # their steady states, the relaxation time t_c, and the paper's two inconsistencies shown
-# numerically (see /work/shared/PHYSICS.md or the README).
+# numerically (see docs/physics.md#collision-rates and #the-2d-gamma, or the README).
 #
 # Runs top to bottom as a script (`python notebooks/01_theory.py`) or in Jupyter (jupytext
 # py:percent). `ROUGHGAS_NOTEBOOK_SCALE` (default 1) scales the number of sample times;
@@ -118,7 +118,7 @@ T_radius = (float(p.mass) * float(p.driving_amplitude) ** 2 / (G_radius * float(
 print(f"G (sigma = diameter) = {G:.4f}, G with a = radius = {G_radius:.4f}, ratio {G_radius / G:.3f}")
 print(f"T_tr^eq: {float(ss.T_tr_eq):.4f} vs {T_radius:.4f}; ratio {T_radius / float(ss.T_tr_eq):.4f} = 2^(2/3) = {2 ** (2 / 3):.4f}")
 assert abs(T_radius / float(ss.T_tr_eq) - 2 ** (2 / 3)) < 1e-12
-# collision frequency at T = 1, phi = 0.34 (PHYSICS.md: nu = 3.00)
+# collision frequency at T = 1, phi = 0.34 (docs/physics.md#collision-rates: nu = 2.999)
 print(f"nu(T = 1) = {float(mf.collision_frequency(mf.MeanFieldParams(0.95, 0.4, 0.5), 1.0)):.3f}")
 
 # %% [markdown]

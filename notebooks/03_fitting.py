@@ -102,7 +102,7 @@ F.save_fit_plot(joint, OUT / "03_joint_fit.png")
 # ## 3. A simulation: r_n = 0.95, mu = inf, r_t^m = 0.4
 # The DSMC engine simulates exactly the homogeneous, molecularly chaotic gas the MF theory
 # assumes; the fitted r_t^m differs from the input only by the closure's Gaussian assumption
-# (the measured R sits 2-3% below q(1+r_t)/(1+2q-r_t), see PHYSICS.md) and noise.
+# (the measured R sits 2-3% below q(1+r_t)/(1+2q-r_t), see docs/physics.md#beyond-the-mean-field) and noise.
 
 # %%
 from roughgas.scenes import load_scene

@@ -110,6 +110,6 @@ print(f"{len(scenes)} DSMC runs of N = {N} in {time.perf_counter() - t0:.1f} s")
 print(f"{'r_t^m':>6} {'T_tr/T_MF':>10} {'R/R_MF':>8}")
 for r, a, b in zip(table["rtm"], table["T_tr_ratio"], table["R_ratio"]):
     print(f"{r:6.2f} {a:10.3f} {b:8.3f}")
-# The homogeneous gas follows the MF steady state to a few per cent (PHYSICS.md: R 2-3% low).
+# The homogeneous gas follows the MF steady state to a few per cent (docs/physics.md#beyond-the-mean-field: R up to 3.6% low).
 assert all(abs(a - 1) < 0.1 for a in table["T_tr_ratio"])
 plt.close("all")

@@ -3,7 +3,7 @@
 Two runs go through the installed console script in a subprocess (the real entry point:
 exit status, stdout/stderr, no traceback); the rest call ``roughgas.cli.main`` in-process,
 which is the same code without paying a JAX start-up per case. Reference values are the
-closed forms of PHYSICS.md written out here and an independent scipy integration of the
+closed forms of docs/physics.md#steady-state-and-relaxation written out here and an independent scipy integration of the
 rate equations.
 """
 
@@ -25,7 +25,7 @@ REQUIRED_KEYS = {"r_t_eff", "R", "gamma", "T_tr_eq", "T_rot_eq", "omega", "t_c",
 
 
 def closed_form(r_n=0.95, rtm=0.4, mu=0.5, phi=0.34, xi0=1.0, q=0.4):
-    """The steady state of PHYSICS.md at sigma = m = 1 (paper closure)."""
+    """The steady state of docs/physics.md#steady-state-and-relaxation at sigma = m = 1 (paper closure)."""
     if math.isinf(mu):
         r_t = rtm
     else:

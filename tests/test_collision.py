@@ -1,6 +1,6 @@
 """Tests of roughgas.collision: the three-parameter hard-sphere rule and the paper's <r_t>.
 
-Every reference here is computed in the test from the rule's definition (PHYSICS.md), not by
+Every reference here is computed in the test from the rule's definition (docs/physics.md#collision-rule), not by
 the functions under test: g_n' and g_ct' are measured from the returned velocities and spins,
 momentum and angular momentum are summed by hand, <r_t> is integrated with scipy.quad.
 """

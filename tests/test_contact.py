@@ -55,7 +55,7 @@ def test_inverses_round_trip():
     law = ContactLaw.from_restitution(0.7, -0.3, 0.5, 0.02, mass=2.0, inertia_factor=0.5)
     assert float(law.max_tangential_restitution()) == pytest.approx(-0.3, abs=1e-12)
     assert float(law.normal_restitution()) == pytest.approx(0.7, abs=1e-12)
-    # r_t^m = 1 at r_n = 1: k_t = (q/(1+q)) k_n (w_t = w0, the 2/7 of PHYSICS.md for q = 2/5)
+    # r_t^m = 1 at r_n = 1: k_t = (q/(1+q)) k_n (w_t = w0, 2/7 for q = 2/5, docs/physics.md#soft-sphere-contact)
     law = ContactLaw.from_restitution(1.0, 1.0, math.inf, 0.02)
     assert float(law.k_t / law.k_n) == pytest.approx(2.0 / 7.0, rel=1e-12)
     assert float(ContactLaw.from_restitution(0.9, -1.0, 1.0, 0.02).k_t) == 0.0

@@ -151,7 +151,7 @@ def test_infinite_friction_steady_state_matches_meanfield(paper_runs):
     # mu = inf: the constant-r_t theory is exact for a Gaussian state. T_tr within 4 blocking
     # errors plus 0.5% (non-Gaussian corrections to the cooling rate, O(a_2) ~ 1e-3 here);
     # R within 3.5%: molecular-chaos DSMC sits 2-3% below 2(1+r_t)/(9-5r_t) at intermediate
-    # r_t (non-Gaussian spins, see PHYSICS.md), and exactly at 0 (smooth) and ~1 (r_t = 1).
+    # r_t (non-Gaussian spins, docs/physics.md#beyond-the-mean-field), and exactly at 0 (smooth) and ~1 (r_t = 1).
     for name in INFINITE_MU:
         m, th = paper_runs[name]
         T, R = float(th["constant"].T_tr_eq), float(th["constant"].R)

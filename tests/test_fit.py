@@ -193,7 +193,7 @@ def test_fit_to_soft_sphere_simulation_recovers_rtm(full_size):
     assert res.converged and res.identifiability["identifiable"]
     se = res.standard_errors["rtm"]
     # Tolerance: the MF theory's Gaussian closure overestimates the steady R by 2-3% even under
-    # molecular chaos (PHYSICS.md; DSMC shows it too), and dR/dr_t = 1.43 R at r_t = 0.4, so
+    # molecular chaos (docs/physics.md#beyond-the-mean-field; DSMC shows it too), and dR/dr_t = 1.43 R at r_t = 0.4, so
     # the fitted r_t^m is biased low by up to ~0.02; plus 3 standard errors of the fit (which
     # count correlated samples via the statistical inefficiency). Measured at N = 1000:
     # 0.394 +- 0.009 and 0.393 +- 0.009 (seeds 0, 1).

@@ -1,7 +1,7 @@
 """Tests of roughgas.meanfield: closures, steady state, linearisation and the diffrax solve.
 
 References are independent of the code under test: closed forms re-derived here from the
-equations of PHYSICS.md (written out in this file, not imported), a Monte Carlo average of
+equations of docs/physics.md#mean-field-equations (written out in this file, not imported), a Monte Carlo average of
 the collision rule, exact solutions of special cases (Haff's law, elastic limits, smooth
 spheres), scipy-free scaling symmetries and central finite differences.
 
@@ -89,11 +89,11 @@ def run(p, ts, T0=1.0, Trot0=0.0, closure="paper"):
 # ---------------------------------------------------------------- kinetic quantities
 def test_density_pair_correlation_and_collision_frequency():
     p = params()
-    # PHYSICS.md: n = 0.433, chi = 1.954, nu(T = 1) = 3.00 at phi = 0.34 (sigma = m = 1),
-    # quoted to 3 digits, so half a unit of the last digit.
-    assert float(p.number_density) == pytest.approx(0.433, abs=5e-4)
-    assert float(mf.pair_correlation(0.34)) == pytest.approx(1.954, abs=5e-4)
-    assert float(mf.collision_frequency(p, 1.0)) == pytest.approx(3.00, abs=5e-3)
+    # docs/physics.md#collision-rates: n = 0.4329, chi = 1.9542, nu(T = 1) = 2.999 at phi = 0.34
+    # (sigma = m = 1), quoted to 4 digits, so half a unit of the last digit.
+    assert float(p.number_density) == pytest.approx(0.4329, abs=5e-5)
+    assert float(mf.pair_correlation(0.34)) == pytest.approx(1.9542, abs=5e-5)
+    assert float(mf.collision_frequency(p, 1.0)) == pytest.approx(2.999, abs=5e-4)
     # and the formulas themselves (round-off), with other units
     p2 = params(phi=0.2, diameter=2.0, mass=3.0)
     nu = 2 * (4 * 0.2 / (math.pi * 4)) * 2 * chi_vl(0.2) * math.sqrt(math.pi * 1.7 / 3)
@@ -179,7 +179,7 @@ def test_steady_state_closed_form(r_n, r_t):
     assert float(ss.R) == pytest.approx(2 * (1 + r_t) / (9 - 5 * r_t), rel=1e-13)  # q = 2/5
     if gamma > 1e-12:
         assert float(ss.gamma) == pytest.approx(gamma, rel=1e-12)
-        # the 2D gamma in the paper's printed style (PHYSICS.md)
+        # the 2D gamma in the paper's printed style (docs/physics.md#the-2d-gamma)
         g2 = (1 - r_n**2) / 4 + (1 + r_t) * (6 - r_t) / 98 - 5 * (1 + r_t) ** 3 / (98 * (9 - 5 * r_t))
         assert float(ss.gamma) == pytest.approx(g2, rel=1e-12)
         assert float(mf.two_dimensional_gamma(r_n, r_t)) == pytest.approx(g2, rel=1e-13)
@@ -212,7 +212,7 @@ def test_printed_gamma_is_not_the_steady_state_of_the_papers_equations():
     # B_3D = eta^2/q, same R): a derivation, checked to round-off.
     eta = Q * (1 + r_t) / (2 * (1 + Q))
     assert printed == pytest.approx((1 - r_n**2) / 4 + eta * (1 - eta) - eta**2 / Q * float(ss.R), rel=1e-13)
-    # PHYSICS.md / README: 1.71 and 1.43 (three digits quoted: half a unit of the last)
+    # docs/physics.md#the-2d-gamma / README: 1.71 and 1.43 (three digits quoted: half a unit of the last)
     assert printed / float(ss.gamma) == pytest.approx(1.71, abs=5e-3)
     assert (printed / float(ss.gamma)) ** (2 / 3) == pytest.approx(1.43, abs=5e-3)
     # The printed gamma's "steady state" does not make dT_tr/dt vanish; the 2D one does.

@@ -298,7 +298,7 @@ def test_dilute_steady_state_matches_mean_field(rtm):
     Averages over t >= t_c / 2 in 4 blocks (block errors underestimate the correlated noise
     of T_tr, correlation time ~ t_c, by up to ~sqrt(2): covered by the 3 sigma). Systematic
     allowances: T_tr 2% (nu t_n ~ 0.25%, non-Gaussian corrections ~1%); R 5%: event-driven
-    runs sit 2-3% below B/C (PHYSICS.md) and near-grazing soft contacts return r_t below
+    runs sit 2-3% below B/C (docs/physics.md#beyond-the-mean-field) and near-grazing soft contacts return r_t below
     r_t^m (benchmarks/contact: <r_t> = 0.386 instead of 0.4 at g t_n / d = 0.01, i.e. R -2%).
     CI runs 3 t_c, ROUGHGAS_FULL=1 20 t_c.
     """

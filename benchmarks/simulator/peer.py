@@ -11,7 +11,7 @@ engine's parameters (r_n, sticking r_t against their targets).
 
     .venv/bin/python benchmarks/simulator/peer.py          # ~7 min on 2 shared cores
 
-LAMMPS's Python: $LAMMPS_PYTHON (default /work/lammps-venv/bin/python), a venv with
+LAMMPS's Python: $LAMMPS_PYTHON (default ~/lammps-venv/bin/python), a venv with
 ``pip install "lammps[mpi]"`` (brings the mpich wheel whose libmpi.so.12 lammps_gas.py preloads).
 """
 
@@ -34,7 +34,7 @@ from roughgas.contact import ContactLaw
 from roughgas.output import RunResult, driven_meanfield_params, measured_steady_state
 from roughgas.scenes import load_scene
 
-LAMMPS_PYTHON = os.environ.get("LAMMPS_PYTHON", "/work/lammps-venv/bin/python")
+LAMMPS_PYTHON = os.environ.get("LAMMPS_PYTHON", os.path.expanduser("~/lammps-venv/bin/python"))
 DURATION = float(os.environ.get("PEER_DURATION", 4.0))
 EQUILIBRATION = 1.0
 #: finite mu: LAMMPS's cap xmu F_n and roughgas's mu F_n agree everywhere (mu = inf cannot be

@@ -271,7 +271,7 @@ def load_run(path) -> tuple[RunData, object]:
 def driven_params(scene) -> MeanFieldParams:
     """The scene's MF parameters with the momentum-conserving driving of a simulation of N
     particles: removing the mean kick leaves m xi0^2 (1 - 1/N) of energy input per particle
-    and time, i.e. an effective xi0 sqrt(1 - 1/N) (PHYSICS.md, "Driving")."""
+    and time, i.e. an effective xi0 sqrt(1 - 1/N) (docs/physics.md#driving)."""
     p = scene.meanfield_params
     N = scene.particles.N
     return dataclasses.replace(p, driving_amplitude=p.driving_amplitude * math.sqrt(1.0 - 1.0 / N))

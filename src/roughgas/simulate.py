@@ -15,7 +15,7 @@ Numerics ([numerics] in the scene; None = the default below; the benchmark in
 benchmarks/simulator/ measures error against cost and is what justifies these choices):
 
 - contact_time t_n = min(0.02 / nu(T_ref), 0.01 d sqrt(m / T_ref)) with nu the Enskog
-  collision frequency (PHYSICS.md) and T_ref the larger of initial_temperature and the MF
+  collision frequency (docs/physics.md#collision-rates) and T_ref the larger of initial_temperature and the MF
   steady T_tr^eq: a contact lasts 2% of a mean free time, and a pair approaching at the
   7-sigma relative speed of a run's fastest collisions (7.4 sqrt(T/m)) overlaps by at most
   ~2.4% of d (the run stops at 5%).
