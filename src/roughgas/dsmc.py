@@ -11,11 +11,14 @@ Two methods simulate this process (``run(..., method=...)``):
 
 * ``"sequential"`` (default): one candidate pair at a time in a compiled scalar loop
   (``roughgas.dsmc_sequential``, numba): the uniformised Markov process itself, with no time
-  step; ~1e7 collisions/s for one N = 11025 scene on this project's 2-core CPU; batches run
-  their scenes in parallel threads.
+  step; for one N = 11025 scene on this project's 2-core CPU a median 6.2e6 collisions/s
+  (1.0e7 at the host's quiet moments), a batch of 8 1.35e7 summed (benchmarks/engines/
+  throughput.md, results/throughput_goal_methods.json); batches run their scenes in parallel
+  threads.
 * ``"ntc"``: this module's JAX engine, described below: disjoint blocks of candidate pairs per
   step, vectorised, jit/vmap-able (a batch is one vmapped computation), with an O(dt_factor)
-  time-step error; ~3.4e6 collisions/s for the same scene.
+  time-step error; 2.4e6 collisions/s for the same scene in the same run (one scene or a
+  batch of 8).
 
 Both share the scene handling, the driving, the sampling, the outputs and the checkpoints of
 ``run`` and ``run_batch``; their trajectories differ (other random streams), their statistics
