@@ -1,7 +1,7 @@
 # ---
 # jupyter:
 #   jupytext:
-#     formats: py:percent
+#     formats: ipynb,py:percent
 #     text_representation:
 #       extension: .py
 #       format_name: percent
@@ -45,10 +45,16 @@ from roughgas.fit import driven_params, load_run
 from roughgas.scenes import load_scene
 
 SCALE = float(os.environ.get("ROUGHGAS_NOTEBOOK_SCALE", "1"))
-OUT = Path(os.environ.get("ROUGHGAS_NOTEBOOK_OUT", Path("notebooks") / "out"))
+# Paths from the repository, not the working directory: Jupyter starts in notebooks/, a script
+# may run from anywhere. The repository is the first directory above this notebook (or above
+# the working directory, where __file__ is not defined) that holds fits/ and notebooks/.
+_START = Path(globals().get("__file__", Path.cwd() / "_")).resolve().parent
+REPO = next((d for d in (_START, *_START.parents) if (d / "fits").is_dir() and (d / "notebooks").is_dir()), None)
+if REPO is None:
+    raise FileNotFoundError(f"no roughgas repository (fits/ and notebooks/) above {_START}")
+OUT = Path(os.environ.get("ROUGHGAS_NOTEBOOK_OUT", REPO / "notebooks" / "out"))  # figures
 OUT.mkdir(parents=True, exist_ok=True)
-_HERE = Path(globals().get("__file__", Path("notebooks") / "02_paper_figures.py")).resolve().parent
-ROOT = Path(os.environ.get("ROUGHGAS_FITS_DIR", _HERE.parent / "fits"))
+ROOT = Path(os.environ.get("ROUGHGAS_FITS_DIR", REPO / "fits"))
 RUNS = ROOT / "runs" / "soft"
 ENGINE = os.environ.get("ROUGHGAS_ENGINE", "dsmc")
 N_FRESH = max(300, int(11025 * SCALE))

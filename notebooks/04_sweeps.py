@@ -1,7 +1,7 @@
 # ---
 # jupyter:
 #   jupytext:
-#     formats: py:percent
+#     formats: ipynb,py:percent
 #     text_representation:
 #       extension: .py
 #       format_name: percent
@@ -39,7 +39,14 @@ import roughgas
 from roughgas import sweep as S
 
 SCALE = float(os.environ.get("ROUGHGAS_NOTEBOOK_SCALE", "1"))
-OUT = Path(os.environ.get("ROUGHGAS_NOTEBOOK_OUT", Path("notebooks") / "out"))
+# Paths from the repository, not the working directory: Jupyter starts in notebooks/, a script
+# may run from anywhere. The repository is the first directory above this notebook (or above
+# the working directory, where __file__ is not defined) that holds fits/ and notebooks/.
+_START = Path(globals().get("__file__", Path.cwd() / "_")).resolve().parent
+REPO = next((d for d in (_START, *_START.parents) if (d / "fits").is_dir() and (d / "notebooks").is_dir()), None)
+if REPO is None:
+    raise FileNotFoundError(f"no roughgas repository (fits/ and notebooks/) above {_START}")
+OUT = Path(os.environ.get("ROUGHGAS_NOTEBOOK_OUT", REPO / "notebooks" / "out"))  # figures
 OUT.mkdir(parents=True, exist_ok=True)
 
 # %% [markdown]
