@@ -158,6 +158,17 @@ def batch_speedup(stepping: str, B: int) -> float:
     return row(f"{SIMULATOR}/throughput.json", "batches", stepping=stepping, B=B)["speedup_excl_compile"]
 
 
+def meanfield_speedups(kind: str, method: str | None = None, max_error: float = float("inf")) -> tuple[float, float]:
+    """min, max CPU-time ratio scipy / roughgas at equal error (benchmarks/meanfield/results.json)."""
+    r = [x["cpu_ratio"] for x in load_json("benchmarks/meanfield/results.json")["equal_error"]
+         if x["error_kind"] == kind and x["variant"] == "jax" and method in (None, x["method"]) and x["error"] <= max_error]
+    return min(r), max(r)
+
+
+def error_cost(t_n_over_tau: float, steps: float) -> dict:
+    return row(f"{SIMULATOR}/error_cost.json", t_n_over_tau=t_n_over_tau, steps_per_contact=steps)
+
+
 def contact_max_deviation() -> float:
     data = load_csv("benchmarks/contact/rt_vs_angle.csv")
     return max(abs(float(r["rt_soft_20"]) - float(r["rt_hard_sphere"])) for r in data)
@@ -235,6 +246,15 @@ NUMBERS = [
     Number(_S, "{}x (B = 8) and {}x (B = 64) windowed, {}x and {}x uniform",
            lambda: (batch_speedup("windowed", 8), batch_speedup("windowed", 64), batch_speedup("uniform", 8),
                     batch_speedup("uniform", 64)), ".2f"),
+    # the default numerics' collision-frequency bias (benchmarks/simulator/error_cost.json)
+    Number(_S, "collision frequency {}% below Enskog at the default t_n (extrapolating to {}% as t_n -> 0",
+           lambda: (1 - error_cost(0.02, 20.0)["nu_over_enskog"],
+                    load_json(f"{SIMULATOR}/error_cost.json")["fit"]["nu_over_enskog"]["intercept"] - 1), pct(1)),
+    # mean-field solves against scipy (benchmarks/meanfield/results.json); 3.1e-8 is the
+    # steady-state error of the tolerance where the DOP853 ratio first drops
+    Number("Benchmarks", "{}-{}x faster at equal error (CPU time); {}-{}x against DOP853 at steady-state errors "
+                         "of 3e-8 and less",
+           lambda: (*meanfield_speedups("curve"), *meanfield_speedups("steady", "DOP853", 3.1e-8)), ".0f"),
     # the soft contact against the rule (benchmarks/contact/rt_vs_angle.csv)
     Number("Benchmarks", "largest deviation {} at the Coulomb kink", contact_max_deviation, ".2f"),
 ]
