@@ -118,22 +118,22 @@ def test_one_compilation_for_all_chunks(elastic_runs):
 
 def test_momentum_conserved_by_collisions_and_driving():
     sc = load_scene("demo").replace(**{"particles.N": 301})
-    state = dsmc._initial_state(sc)
-    consts = dsmc._consts(sc, equilibrate=False)
-    n_cand = dsmc._n_candidates(state.v.shape[0], 0.5)
+    state = dsmc.initial_state(sc)
+    consts = dsmc.constants(sc, equilibrate=False)
+    n_cand = dsmc.n_candidates(state.v.shape[0], 0.5)
     one = lambda t: jax.tree_util.tree_map(lambda a: a[None], t)  # noqa: E731  (the step takes a batch)
     first = lambda t: jax.tree_util.tree_map(lambda a: a[0], t)  # noqa: E731
 
     def steps_then_kick(i, c):
         s, vmax2 = c
-        s, vmax2, _ = dsmc._collide_step(one(s), one(consts), vmax2[None], jnp.full(1, 1e9), n_cand)
+        s, vmax2, _ = dsmc.collide_step(one(s), one(consts), vmax2[None], jnp.full(1, 1e9), n_cand)
         s, vmax2 = first(s), vmax2[0]
         # the tracked majorant stays a bound on every speed (exact NTC acceptance)
-        vmax2 = jnp.where(dsmc._speed2_bound(s.v) <= vmax2, vmax2, jnp.nan)
-        s = jax.lax.cond(i % 5 == 4, lambda s: dsmc._kick(s, consts, 0.01), lambda s: s, s)
-        return s, jnp.where(i % 5 == 4, dsmc._speed2_bound(s.v), vmax2)
+        vmax2 = jnp.where(dsmc.speed2_bound(s.v) <= vmax2, vmax2, jnp.nan)
+        s = jax.lax.cond(i % 5 == 4, lambda s: dsmc.kick(s, consts, 0.01), lambda s: s, s)
+        return s, jnp.where(i % 5 == 4, dsmc.speed2_bound(s.v), vmax2)
 
-    run = jax.jit(lambda s: jax.lax.fori_loop(0, 100, steps_then_kick, (s, dsmc._speed2_bound(s.v))))
+    run = jax.jit(lambda s: jax.lax.fori_loop(0, 100, steps_then_kick, (s, dsmc.speed2_bound(s.v))))
     out, vmax2 = run(state)
     p0 = np.sum(np.asarray(state.v), axis=0)
     p1 = np.sum(np.asarray(out.v), axis=0)

@@ -9,6 +9,7 @@ engine (a second algorithm, with its own O(dt) error) for the steady states.
 
 import math
 
+import jax
 import numpy as np
 import pytest
 from scipy import stats
@@ -34,7 +35,7 @@ def test_ziggurat_normals_are_standard_normal(pairs):
     assert abs(x.var() - 1.0) < 5 * math.sqrt(2.0 / n)
     assert abs(stats.kurtosis(x)) < 5 * math.sqrt(24.0 / n)
     assert stats.kstest(x, "norm").pvalue > 1e-4
-    r = dsmc_sequential._ZIG_R
+    r = dsmc_sequential.ZIGGURAT_R
     p_tail = 2 * stats.norm.sf(r)
     assert abs(np.mean(np.abs(x) > r) - p_tail) < 5 * math.sqrt(p_tail / n)
     assert abs(np.corrcoef(x[0::2], x[1::2])[0, 1]) < 5 / math.sqrt(n / 2)
@@ -59,7 +60,7 @@ def test_kernel_collision_equals_collision_rule(mu):
         i, j = 2 * k, 2 * k + 1
         g = v[i] - v[j]
         gabs = math.hypot(*g)
-        dsmc_sequential._collide_pair(v, w, i, j, g[0], g[1], gabs, b[k], r_n, rtm, kcoul, math.isfinite(mu), q, a)
+        dsmc_sequential.collide_pair(v, w, i, j, g[0], g[1], gabs, b[k], r_n, rtm, kcoul, math.isfinite(mu), q, a)
     g = v0[0::2] - v0[1::2]
     ghat = g / np.linalg.norm(g, axis=1)[:, None]
     cb = np.sqrt(1 - b**2)
@@ -77,10 +78,11 @@ def test_momentum_conserved_and_counters_advance():
     # Collisions conserve momentum exactly and the kicks' mean is removed: the total momentum
     # after 20 driven sample intervals equals the initial one to round-off (N * 1e-13).
     sc = load_scene("paper-fig3-rn0.5").replace(**{"particles.N": 1001})
-    state = dsmc._numpy_state(dsmc._stack([dsmc._initial_state(sc, ghost=False)]))
-    consts = dsmc._sequential_consts(dsmc._stack([dsmc._consts(sc, equilibrate=False)]))
+    batch = lambda tree: jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], tree)  # noqa: E731 (a batch of one)
+    state = dsmc.numpy_state(batch(dsmc.initial_state(sc, ghost=False)))
+    consts = dsmc.sequential_constants(batch(dsmc.constants(sc, equilibrate=False)))
     p0 = state.v.sum(axis=1).copy()
-    state, out = dsmc._advance_sequential(state, consts, np.full((1, 20), 0.1))
+    state, out = dsmc.advance_sequential(state, consts, np.full((1, 20), 0.1))
     assert state.v.shape == (1, 1001, 2)  # odd N: no ghost in the sequential kernel
     np.testing.assert_allclose(state.v.sum(axis=1), p0, atol=1001 * 1e-13)
     assert int(state.collisions[0]) == out["collisions"][0, -1] > 1000

@@ -110,7 +110,10 @@ from .meanfield import pair_correlation
 from .output import RunResult
 from .scenes import Numerics
 
-__all__ = ["run", "run_batch", "DSMCState", "trace_count", "DEFAULT_DT_FACTOR", "METHODS"]
+__all__ = ["run", "run_batch", "DSMCState", "Constants", "trace_count", "DEFAULT_DT_FACTOR", "KICK_SAWTOOTH", "METHODS",
+           # the kernel's pieces (the engine roughgas.engines.DSMC and the tests use them)
+           "initial_state", "constants", "n_candidates", "collide_step", "kick", "speed2_bound", "numpy_state",
+           "sequential_constants", "advance_sequential"]
 
 #: fraction of the M / 2 A-B pairs drawn as NTC candidates per step (see the module docstring).
 DEFAULT_DT_FACTOR = 0.05
@@ -195,7 +198,7 @@ class DSMCState(NamedTuple):
     ghost: jnp.ndarray | None = None
 
 
-class _Consts(NamedTuple):
+class Constants(NamedTuple):
     rule: CollisionRule
     xi0: jnp.ndarray
     rate: jnp.ndarray  # c = 2 n sigma chi [1 / length]: a tested pair collides with P = c |g| dt / f
@@ -214,7 +217,7 @@ def trace_count() -> int:
     return _TRACES["advance"]
 
 
-def _n_candidates(M: int, dt_factor: float) -> int:
+def n_candidates(M: int, dt_factor: float) -> int:
     """Candidate pairs per collision step: a fraction ``dt_factor`` of the M / 2 A-B pairs."""
     half = M // 2
     return max(1, min(half, int(round(dt_factor * half))))
@@ -225,12 +228,12 @@ def _n_real(state: DSMCState) -> int:
     return state.v.shape[-2] - (0 if state.ghost is None else 1)
 
 
-def _speed2_bound(v):
+def speed2_bound(v):
     """max_i |v_i|^2 (float64) [velocity^2]: G = 2 sqrt(bound) majorises every |v_i - v_j|."""
     return jnp.max(jnp.sum(v.astype(jnp.float64) ** 2, axis=-1))
 
 
-def _collide_candidates(consts: _Consts, va, vb, wa, wb, U, g_eff, real):
+def _collide_candidates(consts: Constants, va, vb, wa, wb, U, g_eff, real):
     """The NTC test and the collision of one scene's candidate pairs (arrays (n_c, 2) and (n_c,)).
 
     A pair with |g| = |va - vb| collides iff x = U g_eff < |g| (and ``real``: no ghost); then
@@ -256,7 +259,7 @@ def _collide_candidates(consts: _Consts, va, vb, wa, wb, U, g_eff, real):
             jnp.where(accept, wb2, wb), accept)
 
 
-def _collide_step(state: DSMCState, consts: _Consts, vmax2, remaining, n_cand: int):
+def collide_step(state: DSMCState, consts: Constants, vmax2, remaining, n_cand: int):
     """One NTC collision step of length min(dt_ntc, remaining) for a batch; returns (state, vmax2, dt).
 
     Every leaf of ``state`` and ``consts`` and ``vmax2``, ``remaining`` carry a leading batch
@@ -315,7 +318,7 @@ def _collide_step(state: DSMCState, consts: _Consts, vmax2, remaining, n_cand: i
     return new, vmax2, dt
 
 
-def _kick(state: DSMCState, consts: _Consts, span):
+def kick(state: DSMCState, consts: Constants, span):
     """Momentum-conserving Gaussian kicks for the time ``span`` since the last kick.
 
     v_i += xi0 sqrt(span) (z_i - mean z), z_i ~ N(0, 1) per component (Box-Muller; deviates
@@ -340,7 +343,7 @@ def _kick(state: DSMCState, consts: _Consts, span):
     return state._replace(v=v + amp.astype(dtype) * z, last_dt=span)
 
 
-def _kick_span(state: DSMCState, consts: _Consts, T_tr=None):
+def _kick_span(state: DSMCState, consts: Constants, T_tr=None):
     """Time between kicks: m xi0^2 span = kick_sawtooth x T_tr (inf without driving) [time].
 
     ``T_tr``: the state's m <|v - V|^2> / 2 if already known (``_temperatures``' third value).
@@ -354,7 +357,7 @@ def _kick_span(state: DSMCState, consts: _Consts, T_tr=None):
     return jnp.where(power > 0, consts.kick_sawtooth * T_tr / jnp.where(power > 0, power, 1.0), jnp.inf)
 
 
-def _temperatures(state: DSMCState, consts: _Consts):
+def _temperatures(state: DSMCState, consts: Constants):
     """(T_tr at the saw-tooth mid-point, T_rot, T_tr now) [energy] (the ghost, at rest, adds nothing)."""
     v = state.v.astype(jnp.float64)
     N = _n_real(state)
@@ -365,7 +368,7 @@ def _temperatures(state: DSMCState, consts: _Consts):
     return T_tr, T_rot, T_now
 
 
-def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int, vmax2, span):
+def _advance_interval(state: DSMCState, consts: Constants, delta, n_cand: int, vmax2, span):
     """Advance a batch (leading axis on every leaf) by exactly ``delta`` (B,) [time].
 
     ``vmax2`` (B,) = max_i |v_i|^2 and ``span`` (B,) = ``_kick_span`` of the state (carried from
@@ -381,11 +384,11 @@ def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int, vma
     slot used) until the others catch up, so every scene follows exactly the trajectory it
     has alone, and no step costs O(N) (a vmapped while loop would select whole states).
     """
-    step = _collide_step
-    kick = jax.vmap(_kick)
+    step = collide_step
+    kick_batch = jax.vmap(kick)
     n_k = jnp.where(delta > 0, jnp.maximum(1.0, jnp.ceil(delta / span - 1e-9)), 1.0)
     s_k = delta / n_k
-    bound = jax.vmap(_speed2_bound)
+    bound = jax.vmap(speed2_bound)
 
     def inner_cond(c):
         return jnp.any(c[2] < c[3])
@@ -410,7 +413,7 @@ def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int, vma
         # scenes already done get a zero-amplitude kick (v + 0 z = v exactly) and keep last_dt;
         # selecting between whole kicked and unkicked states would cost O(N) copies
         last_dt = s.last_dt
-        s = kick(s, consts, jnp.where(running, tau - t0, 0.0))
+        s = kick_batch(s, consts, jnp.where(running, tau - t0, 0.0))
         s = s._replace(last_dt=jnp.where(running, s.last_dt, last_dt))
         return s, jnp.where(running, bound(s.v), vmax2), tau, t_kick, k + running, n
 
@@ -420,7 +423,7 @@ def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int, vma
     return state, n, vmax2
 
 
-def _remix(state: DSMCState, consts: _Consts):
+def _remix(state: DSMCState, consts: Constants):
     """Rotate the whole particle array by a random offset (re-mixes the halves A and B)."""
     M = state.v.shape[0]
     u = _uniforms(consts.base ^ np.uint64(0xA5A5A5A5A5A5A5A5), state.step, 1)
@@ -432,7 +435,7 @@ def _remix(state: DSMCState, consts: _Consts):
     return state._replace(v=state.v[src], w=state.w[src], ghost=ghost)
 
 
-def _advance(state: DSMCState, consts: _Consts, deltas, n_cand: int):
+def _advance(state: DSMCState, consts: Constants, deltas, n_cand: int):
     """Advance a batch (leading axis B on every leaf) through the sample intervals ``deltas``
     (B, K), returning (state, samples).
 
@@ -448,37 +451,38 @@ def _advance(state: DSMCState, consts: _Consts, deltas, n_cand: int):
         span = jax.vmap(_kick_span)(s, consts, T_now)
         return (s, vmax2, span), {"T_tr": T_tr, "T_rot": T_rot, "collisions": s.collisions, "steps": n}
 
-    init = (state, jax.vmap(_speed2_bound)(state.v), jax.vmap(_kick_span)(state, consts))
+    init = (state, jax.vmap(speed2_bound)(state.v), jax.vmap(_kick_span)(state, consts))
     (state, _, _), out = jax.lax.scan(one, init, deltas.T)
     return state, {k: x.T for k, x in out.items()}
 
 
-def _advance_single(state: DSMCState, consts: _Consts, deltas, n_cand: int):
+def _advance_single(state: DSMCState, consts: Constants, deltas, n_cand: int):
     """``_advance`` for one scene (no leading axis): a batch of one."""
     add = lambda t: jax.tree_util.tree_map(lambda a: a[None], t)  # noqa: E731
     state, out = _advance(add(state), add(consts), deltas[None], n_cand)
     return jax.tree_util.tree_map(lambda a: a[0], state), {k: x[0] for k, x in out.items()}
 
 
-def _numpy_state(state: DSMCState) -> DSMCState:
+def numpy_state(state: DSMCState) -> DSMCState:
     """The batched state as writable NumPy arrays (the sequential kernel updates v, w in place)."""
     return DSMCState(np.array(state.v), np.array(state.w), np.array(state.step, np.uint64),
                      np.array(state.collisions, np.int64), np.array(state.last_dt, np.float64), None)
 
 
-def _sequential_consts(consts: _Consts) -> dict:
-    """The constants as the sequential kernel takes them: a dict of (B,) NumPy arrays."""
-    r = consts.rule
-    cd = {"base": consts.base, "r_n": r.normal_restitution, "rtm": r.max_tangential_restitution, "mu": r.friction,
-          "q": r.inertia_factor, "xi0": consts.xi0, "rate": consts.rate, "kick_sawtooth": consts.kick_sawtooth,
+def sequential_constants(consts: Constants) -> dict:
+    """The constants as the sequential kernel takes them: "rule" (the batch's CollisionRule, (B,)
+    leaves) and a dict of (B,) NumPy arrays for the rest."""
+    cd = {"base": consts.base, "xi0": consts.xi0, "rate": consts.rate, "kick_sawtooth": consts.kick_sawtooth,
           "radius": consts.radius, "mass": consts.mass}
-    return {k: np.atleast_1d(np.asarray(x)) for k, x in cd.items()}
+    out = {k: np.atleast_1d(np.asarray(x)) for k, x in cd.items()}
+    out["rule"] = consts.rule
+    return out
 
 
-def _advance_sequential(state: DSMCState, consts: dict, deltas, n_cand: int = 0):
+def advance_sequential(state: DSMCState, consts: dict, deltas, n_cand: int = 0):
     """``_advance`` with the sequential kernel (``roughgas.dsmc_sequential``) for a batch.
 
-    ``consts``: from ``_sequential_consts``; ``n_cand`` is unused (the NTC chunk's signature).
+    ``consts``: from ``sequential_constants``; ``n_cand`` is unused (the NTC chunk's signature).
     Same state and samples as the NTC chunk (``steps``: candidates per interval).
     A numba compilation (first call in a process without the on-disk cache) counts in ``trace_count``.
     """
@@ -522,7 +526,7 @@ _advance_batch_jit = jax.jit(_advance, static_argnums=3, **_JIT_OPTIONS)
 # ----------------------------------------------------------------------------------------------
 
 
-def _consts(scene, *, equilibrate: bool, kick_sawtooth: float = None) -> _Consts:
+def constants(scene, *, equilibrate: bool, kick_sawtooth: float = None) -> Constants:
     p, c = scene.particles, scene.collision
     phi = p.area_fraction
     n = 4.0 * phi / (math.pi * p.diameter**2)
@@ -535,7 +539,7 @@ def _consts(scene, *, equilibrate: bool, kick_sawtooth: float = None) -> _Consts
         xi0 = scene.driving.xi0
     a = 0.5 * p.diameter
     f = jnp.float64
-    return _Consts(
+    return Constants(
         rule=CollisionRule(*(jnp.asarray(x, f) for x in (rule.normal_restitution, rule.max_tangential_restitution,
                                                           rule.friction, rule.inertia_factor))),
         xi0=jnp.asarray(xi0, f), rate=jnp.asarray(rate, f), kick_sawtooth=jnp.asarray(KICK_SAWTOOTH if kick_sawtooth is None else kick_sawtooth, f), radius=jnp.asarray(a, f),
@@ -548,7 +552,7 @@ def _dtype(scene):
     return jnp.float32 if scene.numerics.dtype == "float32" else jnp.float64
 
 
-def _initial_state(scene, ghost: bool = True) -> DSMCState:
+def initial_state(scene, ghost: bool = True) -> DSMCState:
     """Gaussian velocities at T0 (zero mean, rescaled to T0 exactly), Gaussian spins at T_rot0.
 
     ``ghost``: append the NTC engine's inert ghost particle when N is odd.

@@ -49,7 +49,7 @@ from numba import njit
 
 from ._rng import _GOLDEN, _M1, _M2  # the package's SplitMix64 constants
 
-__all__ = ["advance", "standard_normals"]
+__all__ = ["advance", "standard_normals", "collide_pair", "ZIGGURAT_R"]
 
 _MASK32 = np.uint64(0xFFFFFFFF)
 _MASK52 = np.uint64((1 << 52) - 1)
@@ -91,11 +91,11 @@ def _ziggurat_tables(bits: int, layers: int = 256, r: float = 3.6541528853610088
     return k, w, f, r
 
 
-_ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R = _ziggurat_tables(52)  # one normal from a 64-bit word
+_ZIG_K, _ZIG_W, _ZIG_F, ZIGGURAT_R = _ziggurat_tables(52)  # one normal from a 64-bit word
 _ZIG_K23, _ZIG_W23, _, _ = _ziggurat_tables(23)  # two from a word, 32 bits each (kicks)
 #: the ziggurat tables as the kernels take them (separate arguments: a tuple of arrays costs
 #: reference counting in every inlined call, 20x the cost of a normal)
-_ZIG = (_ZIG_K, _ZIG_W, _ZIG_K23, _ZIG_W23, _ZIG_F, _ZIG_R)
+_ZIG = (_ZIG_K, _ZIG_W, _ZIG_K23, _ZIG_W23, _ZIG_F, ZIGGURAT_R)
 
 
 @njit(inline="always")
@@ -212,7 +212,7 @@ def standard_normals(n: int, seed: int = 0, counter: int = 0, pairs: bool = True
     if pairs:
         end = _fill_normal_pairs(out, np.uint64(seed), np.uint64(counter), *_ZIG)
     else:
-        end = _fill_normals(out, np.uint64(seed), np.uint64(counter), _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
+        end = _fill_normals(out, np.uint64(seed), np.uint64(counter), _ZIG_K, _ZIG_W, _ZIG_F, ZIGGURAT_R)
     return out, int(end)
 
 
@@ -239,7 +239,7 @@ def _shift_and_sums(v, w, shift_x, shift_y):
 
 
 @njit(inline="always", error_model="numpy")
-def _collide_pair(v, w, i, j, gx, gy, gabs, b, r_n, rtm, kcoul, finite_mu, q, a):
+def collide_pair(v, w, i, j, gx, gy, gabs, b, r_n, rtm, kcoul, finite_mu, q, a):
     """The collision rule of ``roughgas.collision.collide`` for pair (i, j) in place (m = 1 units of J / m).
 
     With g = v_i - v_j = |g| g^ and n = sqrt(1 - b^2) g^ + b z x g^: g_n = sqrt(1 - b^2) |g|,
@@ -327,7 +327,7 @@ def _advance_scene(v, w, base, counter, collisions, last_dt, deltas, r_n, rtm, m
                     x = _uniform(z2) * thr  # collide iff x < |g|
                     if x * x < g2:
                         gabs = math.sqrt(g2)
-                        _collide_pair(v, w, i, j, gx, gy, gabs, 2.0 * x / gabs - 1.0, r_n, rtm, kcoul,
+                        collide_pair(v, w, i, j, gx, gy, gabs, 2.0 * x / gabs - 1.0, r_n, rtm, kcoul,
                                       finite_mu, q, a)
                         collisions += 1
                         e = max(np.float64(v[i, 0]) ** 2 + np.float64(v[i, 1]) ** 2,
@@ -381,14 +381,15 @@ def _advance_scene(v, w, base, counter, collisions, last_dt, deltas, r_n, rtm, m
     return counter, collisions, last_dt
 
 
-def _advance_one(v, w, step, collisions, last_dt, consts, deltas):
+def _advance_one(v, w, step, collisions, last_dt, consts, rule, deltas):
     K = deltas.shape[0]
     out = {"T_tr": np.empty(K), "T_rot": np.empty(K), "collisions": np.empty(K, np.int64),
            "steps": np.empty(K, np.int64)}
     c = consts
+    r_n, rtm, mu, q = rule
     counter, coll, last = _advance_scene(
         v, w, np.uint64(c["base"]), np.uint64(step), np.int64(collisions), float(last_dt),
-        np.ascontiguousarray(deltas, np.float64), float(c["r_n"]), float(c["rtm"]), float(c["mu"]), float(c["q"]),
+        np.ascontiguousarray(deltas, np.float64), r_n, rtm, mu, q,
         float(c["xi0"]), float(c["rate"]), float(c["kick_sawtooth"]), float(c["radius"]), float(c["mass"]),
         out["T_tr"], out["T_rot"], out["collisions"], out["steps"], *_ZIG)
     return int(counter), int(coll), float(last), out
@@ -406,8 +407,9 @@ def advance(v, w, step, collisions, last_dt, consts, deltas, *, threads: int | N
         v: velocities (B, N, 2), w: spins (B, N) [float64 or float32, C-contiguous; updated in place].
         step, collisions: (B,) RNG counters and collision counts; last_dt: (B,) the span of each
             scene's last kick [time].
-        consts: dict of (B,) arrays: base (uint64 stream base), r_n, rtm, mu, q (inertia factor),
-            xi0, rate (c = 2 n sigma chi), kick_sawtooth, radius, mass.
+        consts: dict: "rule" (a ``roughgas.collision.CollisionRule`` with (B,) leaves: r_n, r_t^m,
+            mu, q) and (B,) arrays base (uint64 stream base), xi0, rate (c = 2 n sigma chi),
+            kick_sawtooth, radius, mass.
         deltas: (B, K) sample intervals [time] (0 = an empty interval: sampled, not advanced).
         threads: scenes run in this many threads (default: one per CPU, at most B).
 
@@ -415,8 +417,11 @@ def advance(v, w, step, collisions, last_dt, consts, deltas, *, threads: int | N
     T_rot [energy], collisions (cumulative), steps (candidates per interval).
     """
     B = v.shape[0]
-    jobs = [(v[b], w[b], step[b], collisions[b], last_dt[b], {k: x[b] for k, x in consts.items()}, deltas[b])
-            for b in range(B)]
+    rule = consts["rule"]  # the one carrier of (r_n, r_t^m, mu, q): read once per call, as floats per scene
+    fields = [np.atleast_1d(np.asarray(x, np.float64)) for x in (rule.normal_restitution, rule.max_tangential_restitution,
+                                                                rule.friction, rule.inertia_factor)]
+    jobs = [(v[b], w[b], step[b], collisions[b], last_dt[b], {k: x[b] for k, x in consts.items() if k != "rule"},
+             tuple(float(f[b]) for f in fields), deltas[b]) for b in range(B)]
     workers = max(1, min(B, threads or os.cpu_count() or 1))
     if workers == 1:
         res = [_advance_one(*job) for job in jobs]

@@ -62,13 +62,13 @@ class _SequentialKernel:
         pass
 
     def state(self, s):
-        return D._numpy_state(s)
+        return D.numpy_state(s)
 
     def consts(self, c):  # converted once: JAX-to-NumPy transfers cost ~0.5 ms a chunk
-        return D._sequential_consts(c)
+        return D.sequential_constants(c)
 
     def advance(self, state, consts, deltas, n_cand):
-        return D._advance_sequential(state, consts, deltas, n_cand)
+        return D.advance_sequential(state, consts, deltas, n_cand)
 
     def info(self, knobs, n_cand) -> dict:
         return {"time_step": "none: one candidate pair at a time, dt_c = 2 / (N 2 n sigma chi G), G = 2 max|v| "
@@ -144,8 +144,8 @@ class DSMC(Engine):
 
         # elastic smooth equilibration keeps a Maxwellian stationary at any dt (|g| is conserved by
         # each collision: detailed balance), so it runs at the majorant limit
-        consts_eq = prep(D._stack([D._consts(s, equilibrate=True, kick_sawtooth=self.kick_sawtooth) for s in scenes]))
-        consts_run = prep(D._stack([D._consts(s, equilibrate=False, kick_sawtooth=self.kick_sawtooth)
+        consts_eq = prep(D._stack([D.constants(s, equilibrate=True, kick_sawtooth=self.kick_sawtooth) for s in scenes]))
+        consts_run = prep(D._stack([D.constants(s, equilibrate=False, kick_sawtooth=self.kick_sawtooth)
                                     for s in scenes]))
         eq = np.zeros((B, n_eq))
         for i, x in enumerate(sched):
@@ -162,13 +162,13 @@ class DSMC(Engine):
             equilibration_chunks=[float(eq[:, c * K:(c + 1) * K].sum(axis=1).max()) for c in range(n_eq_chunks)],
             checkpoint_every=every, memory_bytes=B * 4 * 24 * (N + 1), scenes=scenes,
             kernel=kernel, consts_eq=consts_eq, consts_run=consts_run, consts_eq_k=kernel.consts(consts_eq),
-            consts_run_k=kernel.consts(consts_run), n_cand=D._n_candidates(N + N % 2, self.dt_factor or 1.0),
+            consts_run_k=kernel.consts(consts_run), n_cand=D.n_candidates(N + N % 2, self.dt_factor or 1.0),
             eq=eq, run_d=run_d, durations=[float(t[-1]) for t in times],
         )
 
     def initial_state(self, plan: _DSMCPlan) -> _DSMCState:
         k = plan.kernel
-        s = D._stack([D._initial_state(sc, ghost=k.ghost) for sc in plan.scenes])
+        s = D._stack([D.initial_state(sc, ghost=k.ghost) for sc in plan.scenes])
         s = s if k.batched else jax.tree_util.tree_map(lambda a: a[0], s)
         return _DSMCState(k.state(s), driven_steps=np.zeros(len(plan.scenes)))
 
