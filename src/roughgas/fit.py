@@ -212,58 +212,19 @@ def estimate_log_errors(t, T, steady_from: float = 0.5):
     return sigma, max(g, 1.0)
 
 
-def _scene_from_meta(meta: dict, name: str):
-    from .scenes import scene_from_dict, scene_from_toml
-
-    scene = meta.get("scene")
-    if isinstance(scene, str):
-        return scene_from_toml(scene, name=name)
-    if isinstance(scene, dict):
-        return scene_from_dict(scene, name=name)
-    raise ParameterError(f"{name}: meta.json has no 'scene' table")
-
-
 def load_run(path) -> tuple[RunData, object]:
     """(RunData, Scene) from a run directory or a CSV with a scene .toml of the same name.
 
-    A run directory (``roughgas simulate --out DIR``) holds temperatures.csv (columns
-    t,T_tr,T_rot,...) and meta.json with the scene under "scene". A CSV ``X.csv`` needs
-    ``X.toml`` beside it. The scene supplies the fixed parameters and starting values; the
-    driving is that of N particles with the mean kick removed (``driven_params``).
+    The files are read by ``roughgas.output.read_run`` (the run directory's reader, beside its
+    writer ``write_run``): a run directory (``roughgas simulate --out DIR``) holds
+    temperatures.csv (columns t,T_tr,T_rot,...) and meta.json with the scene under "scene"; a
+    CSV ``X.csv`` needs ``X.toml`` beside it. The scene supplies the fixed parameters and
+    starting values; the driving is that of N particles with the mean kick removed
+    (``driven_params``).
     """
-    from .io import read_csv
-    from .scenes import load_scene
+    from .output import read_run
 
-    path = Path(path)
-    if path.is_dir():
-        csv = path / "temperatures.csv"
-        meta_path = path / "meta.json"
-        if not csv.is_file():
-            raise FileNotFoundError(f"run directory {str(path)!r} has no temperatures.csv")
-        if not meta_path.is_file():
-            raise FileNotFoundError(f"run directory {str(path)!r} has no meta.json")
-        try:
-            meta = json.loads(meta_path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ParameterError(f"{meta_path}: not valid JSON ({exc})") from None
-        scene = _scene_from_meta(meta, path.name)
-    elif path.suffix == ".csv":
-        if not path.is_file():
-            raise FileNotFoundError(f"data file {str(path)!r} not found")
-        toml = path.with_suffix(".toml")
-        if not toml.is_file():
-            raise FileNotFoundError(f"{str(path)!r} needs its scene file {str(toml)!r} beside it")
-        csv = path
-        scene = load_scene(toml)
-    else:
-        raise ParameterError(f"DATA {str(path)!r} must be a run directory or a .csv file")
-    try:
-        cols = read_csv(csv)
-    except ValueError as exc:
-        raise ParameterError(f"{csv}: cannot read CSV ({exc})") from None
-    missing = [c for c in ("t", "T_tr", "T_rot") if c not in cols]
-    if missing:
-        raise ParameterError(f"{csv}: missing column(s) {missing}; need t,T_tr,T_rot")
+    cols, scene, _meta = read_run(path)
     run = RunData(cols["t"], cols["T_tr"], cols["T_rot"], driven_params(scene), name=str(path))
     return run, scene
 

@@ -1,7 +1,8 @@
-"""What a simulation engine returns, and how a run directory is written.
+"""What a simulation engine returns, and how a run directory is written and read.
 
-Every engine (soft-sphere ``simulate``, ``dsmc``) returns a RunResult; the CLI turns it into
-DIR/temperatures.csv, DIR/meta.json and DIR/temperatures.png (see ``write_run``).
+Every engine (``roughgas.engines``: soft spheres, DSMC) returns a RunResult; the CLI turns it
+into DIR/temperatures.csv, DIR/meta.json and DIR/temperatures.png (``write_run``), and
+``read_run`` reads them back (``roughgas fit`` and notebooks use it through ``fit.load_run``).
 """
 
 from __future__ import annotations
@@ -328,3 +329,64 @@ def _plot_run(path, scene, result: RunResult, theory: dict) -> None:
         title=(f"{scene.name}: N={scene.particles.N}, phi={scene.particles.area_fraction:g}, r_n={c.normal_restitution:g}, "
                f"r_t^m={c.max_tangential_restitution:g}, mu={c.friction:g}"),
     )
+
+
+def _scene_from_meta(meta: dict, name: str):
+    from ._validate import ParameterError
+    from .scenes import scene_from_dict, scene_from_toml
+
+    scene = meta.get("scene")
+    if isinstance(scene, str):
+        return scene_from_toml(scene, name=name)
+    if isinstance(scene, dict):
+        return scene_from_dict(scene, name=name)
+    raise ParameterError(f"{name}: meta.json has no 'scene' table")
+
+
+def read_run(path) -> tuple:
+    """(columns, scene, meta) of a run directory (``write_run``) or of a CSV with its scene.
+
+    A run directory holds temperatures.csv (columns t [time], T_tr, T_rot [energy], ...) and
+    meta.json with the scene under "scene"; a CSV ``X.csv`` needs the scene file ``X.toml``
+    beside it (meta is then {}). ``columns``: name -> float64 array, with t, T_tr and T_rot
+    present. Raises FileNotFoundError for a missing file, ParameterError for unreadable ones.
+    """
+    import json
+    from pathlib import Path
+
+    from ._validate import ParameterError
+    from .io import read_csv
+    from .scenes import load_scene
+
+    path = Path(path)
+    meta = {}
+    if path.is_dir():
+        csv = path / "temperatures.csv"
+        meta_path = path / "meta.json"
+        if not csv.is_file():
+            raise FileNotFoundError(f"run directory {str(path)!r} has no temperatures.csv")
+        if not meta_path.is_file():
+            raise FileNotFoundError(f"run directory {str(path)!r} has no meta.json")
+        try:
+            meta = json.loads(meta_path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ParameterError(f"{meta_path}: not valid JSON ({exc})") from None
+        scene = _scene_from_meta(meta, path.name)
+    elif path.suffix == ".csv":
+        if not path.is_file():
+            raise FileNotFoundError(f"data file {str(path)!r} not found")
+        toml = path.with_suffix(".toml")
+        if not toml.is_file():
+            raise FileNotFoundError(f"{str(path)!r} needs its scene file {str(toml)!r} beside it")
+        csv = path
+        scene = load_scene(toml)
+    else:
+        raise ParameterError(f"DATA {str(path)!r} must be a run directory or a .csv file")
+    try:
+        cols = read_csv(csv)
+    except ValueError as exc:
+        raise ParameterError(f"{csv}: cannot read CSV ({exc})") from None
+    missing = [c for c in ("t", "T_tr", "T_rot") if c not in cols]
+    if missing:
+        raise ParameterError(f"{csv}: missing column(s) {missing}; need t,T_tr,T_rot")
+    return cols, scene, meta
