@@ -19,7 +19,7 @@ contact parameters, timings, measured steady state with blocking errors, MF stea
 and DIR/temperatures.png (T/T^eq against t/t_c, simulation and MF theory)."""
 
 #: engine name -> module with ``run(scene, *, progress, checkpoint_dir, resume) -> RunResult``.
-ENGINES = {"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc"}
+ENGINES = {"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc", "ed": "roughgas.ed"}
 
 
 def register(sub) -> None:
@@ -34,7 +34,7 @@ def register(sub) -> None:
                    help="override [numerics] stepping of the soft engine: windowed (default: fine steps only "
                         "near contacts, same trajectory) or uniform (every disc every step)")
     p.add_argument("--engine", choices=sorted(ENGINES), default="soft",
-                   help="soft: soft-sphere DEM (default); dsmc: direct simulation Monte Carlo")
+                   help="soft: soft-sphere DEM (default); dsmc: direct simulation Monte Carlo; ed: event-driven hard discs")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: on when stderr is a terminal)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in DIR")

@@ -106,6 +106,8 @@ class Numerics:
     chunk_time: float | None = None
     checkpoint_interval: float | None = None
     stepping: str = "windowed"
+    ed_tc: float | None = None
+    ed_kicks: float | None = None
 
     _checks = {
         "contact_time": _num(0.0, math.inf, lo_open=True, hi_open=True, optional=True, doc="normal contact duration t_n"),
@@ -114,6 +116,8 @@ class Numerics:
         "neighbor_capacity": _num(1, math.inf, integer=True, optional=True, doc="neighbours per particle"),
         "chunk_time": _num(0.0, math.inf, lo_open=True, hi_open=True, optional=True),
         "checkpoint_interval": _num(0.0, math.inf, lo_open=True, hi_open=True, optional=True),
+        "ed_tc": _num(0.0, 1.0, optional=True, doc="ed engine: TC-model time t_c [mean free times]"),
+        "ed_kicks": _num(0.0, 1e3, lo_open=True, optional=True, doc="ed engine: driving kicks per disc per mean free time"),
     }
     _choices = {"dtype": ("float64", "float32"), "stepping": ("windowed", "uniform")}
 

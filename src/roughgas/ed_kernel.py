@@ -1,0 +1,749 @@
+r"""Event-driven hard discs: the compiled event loop (numba) behind ``roughgas.ed``.
+
+N hard discs (diameter sigma, mass m, I = q m (sigma/2)^2) in a periodic square box of side L
+move in straight lines between instantaneous collisions; spins change only in collisions.
+
+Events. Each disc i has exactly one pending event, the earliest of
+  * a collision with a disc j of the 3 x 3 cells around it, at the smallest root of
+    |r + v t| = sigma (r = r_i - r_j minimum image, v = v_i - v_j, b = r . v < 0):
+        t = (r^2 - sigma^2) / (-b + sqrt(b^2 - v^2 (r^2 - sigma^2)))
+    (the conjugate of (-b - sqrt(.)) / v^2: no cancellation for grazing or near pairs; an
+    overlapping, approaching pair (r^2 < sigma^2 from round-off) gets t = 0: it collides now);
+  * the crossing of a wall of its cell (cells of side l = L / M >= sigma, M = floor(L / sigma),
+    so a disc can only meet discs of its 3 x 3 neighbourhood before one of them changes cell).
+The pending events sit in an indexed binary min-heap over the discs (O(log N) per update).
+Positions are lazy: disc i stores r_i at its own time t_i; r_i(t) = r_i + v_i (t - t_i).
+Every collision and kick bumps the disc's event counter; a predicted collision records the
+partner's counter and is discarded as stale (and its disc re-predicted) when that changed.
+A collision re-predicts its two discs; a cell crossing one.
+
+Collision rule: ``roughgas.collision.collide`` operation by operation (unit normal from i to
+j at contact), with the TC model of Luding & McNamara (Granular Matter 1, 113 (1998)) against
+inelastic collapse: a collision in which one of the discs collided less than t_c before is
+elastic in the normal direction (r_n = 1, also inside the Coulomb limit), counted as guarded.
+
+Overlaps: contact times carry round-off, so discs meet at |r| = sigma (1 +- ~1e-15). A
+collision always leaves the pair separating (g_n' = -r_n g_n <= 0), so a round-off overlap
+never persists; a collision found at an overlap beyond OVERLAP_TOL sigma (a missed contact,
+corrected by colliding at once) is counted, and the largest overlap met is reported.
+
+Driving (``kick_mode`` 0, the default): momentum-conserving pair kicks at the times of a
+Poisson process of rate Lambda: a uniform pair (i, j) gets v_i += s z, v_j -= s z, z ~ N(0, 1)^2.
+With Lambda s^2 = xi0^2 (N - 1) / 2 the velocity increments have per unit time the covariance
+xi0^2 (delta_ij - 1/N) per component: exactly that of white noise with the mean kick removed
+(``roughgas.integrator.kick``), so the injected power is m xi0^2 (1 - 1/N) per particle. A kick
+re-predicts only its two discs. ``kick_mode`` 1 (the fixed-interval reference, O(N) per kick):
+every disc is kicked every ``kick_dt`` by xi0 sqrt(kick_dt) (z_i - mean z) and the whole
+calendar is predicted again.
+
+A call starts from positions at one common time (t = 0 of the call) and rebuilds cells, counters
+and the calendar from them, and ends with every disc moved to the last target time; so a run
+cut into calls (checkpoint / resume) executes the same operations as one cut the same way.
+
+Random numbers: the SplitMix64 stream of ``roughgas._rng`` (word k = mix(base + k golden));
+normals by the ziggurat of ``roughgas.dsmc_sequential``; the counter advances by every word
+used and is part of the state.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ._rng import _GOLDEN, _M1, _M2
+from .dsmc_sequential import _ZIG_F, _ZIG_K, _ZIG_R, _ZIG_W, _normal
+
+__all__ = ["advance", "observe", "min_distance", "compiled_signatures", "COUNT_NAMES", "OVERLAP_TOL", "LOG_COLUMNS"]
+
+#: overlap / sigma beyond which a collision counts as an overlap correction
+OVERLAP_TOL = 1e-9
+
+#: cell side in mean spacings n^(-1/2) (at least sigma): ~1 disc per cell balances the cost of
+#: cell crossings (rate ~ 1 / side) against the pairs a prediction tests (~ 9 n side^2)
+CELL_SIDE = 1.0
+
+#: names of the int64 counters the kernel accumulates (``counts`` array)
+COUNT_NAMES = ("collisions", "cell_crossings", "kicks", "stale_events", "guarded_collisions",
+               "overlap_corrections", "predictions", "full_rebuilds")
+_C_COLL, _C_CROSS, _C_KICK, _C_STALE, _C_GUARD, _C_CORR, _C_PRED, _C_REBUILD = range(8)
+
+#: columns of the optional collision log: i, j, n_x, n_y, v_i (2), v_j (2), w_i, w_j before,
+#: v_i (2), v_j (2), w_i, w_j after, r_n used
+LOG_COLUMNS = 19
+
+_JIT = dict(cache=True, nogil=True, error_model="numpy")
+_INV53 = 2.0**-53
+
+
+@njit(inline="always")
+def _word(base, counter):
+    z = base + counter * _GOLDEN
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(inline="always")
+def _uniform(z):
+    return (np.float64(z >> np.uint64(11)) + 0.5) * _INV53
+
+
+# ------------------------------------------------------------------------------ indexed heap
+
+
+@njit(inline="always")
+def _sift_up(heap, hpos, key, p):
+    i = heap[p]
+    ki = key[i]
+    while p > 0:
+        parent = (p - 1) >> 1
+        j = heap[parent]
+        if key[j] <= ki:
+            break
+        heap[p] = j
+        hpos[j] = p
+        p = parent
+    heap[p] = i
+    hpos[i] = p
+
+
+@njit(inline="always")
+def _sift_down(heap, hpos, key, p):
+    n = heap.shape[0]
+    i = heap[p]
+    ki = key[i]
+    while True:
+        c = 2 * p + 1
+        if c >= n:
+            break
+        if c + 1 < n and key[heap[c + 1]] < key[heap[c]]:
+            c += 1
+        j = heap[c]
+        if key[j] >= ki:
+            break
+        heap[p] = j
+        hpos[j] = p
+        p = c
+    heap[p] = i
+    hpos[i] = p
+
+
+@njit(inline="always")
+def _heap_update(heap, hpos, key, i):
+    """Restore the heap after key[i] changed (either direction)."""
+    p = hpos[i]
+    _sift_up(heap, hpos, key, p)
+    _sift_down(heap, hpos, key, hpos[i])
+
+
+@njit(inline="always")
+def _heapify(heap, hpos, key):
+    n = heap.shape[0]
+    for i in range(n):
+        heap[i] = i
+        hpos[i] = i
+    for p in range(n // 2 - 1, -1, -1):
+        _sift_down(heap, hpos, key, p)
+
+
+# ------------------------------------------------------------------------------ cells
+
+
+@njit(inline="always")
+def _cell_insert(head, nxt, prv, c, i):
+    h = head[c]
+    nxt[i] = h
+    prv[i] = -1
+    if h >= 0:
+        prv[h] = i
+    head[c] = i
+
+
+@njit(inline="always")
+def _cell_remove(head, nxt, prv, c, i):
+    a = prv[i]
+    b = nxt[i]
+    if a >= 0:
+        nxt[a] = b
+    else:
+        head[c] = b
+    if b >= 0:
+        prv[b] = a
+
+
+# ------------------------------------------------------------------------------ prediction
+
+
+@njit(inline="always")
+def _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner):
+    """The earliest collision of disc i (at time t) with the discs of cell (gx, gy) (wrapped)
+    if earlier than ``best`` (time from t): returns (best, partner)."""
+    if gx < 0:
+        gx += M
+    elif gx >= M:
+        gx -= M
+    if gy < 0:
+        gy += M
+    elif gy >= M:
+        gy -= M
+    half = 0.5 * box
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    vxi = vel[i, 0]
+    vyi = vel[i, 1]
+    j = head[gx * M + gy]
+    while j >= 0:
+        dtj = t - tl[j]
+        dx = xi - (pos[j, 0] + vel[j, 0] * dtj)
+        dy = yi - (pos[j, 1] + vel[j, 1] * dtj)
+        if dx > half:
+            dx -= box
+        elif dx < -half:
+            dx += box
+        if dy > half:
+            dy -= box
+        elif dy < -half:
+            dy += box
+        dvx = vxi - vel[j, 0]
+        dvy = vyi - vel[j, 1]
+        b = dx * dvx + dy * dvy
+        v2 = dvx * dvx + dvy * dvy
+        r2s = dx * dx + dy * dy - sig2
+        disc = b * b - v2 * r2s
+        # branch-free: the root is computed for every pair and kept only where it exists
+        # (approaching, b < 0, and touching, disc >= 0) and beats the best so far
+        tc = max(r2s / (math.sqrt(max(disc, 0.0)) - b), 0.0)
+        take = (b < 0.0) & (disc >= 0.0) & (tc < best) & (j != i)
+        best = tc if take else best
+        partner = j if take else partner
+        j = nxt[j]
+    return best, partner
+
+
+@njit(inline="always")
+def _walls(i, pos, vel, cx, cy, ell):
+    """Time until disc i (at its own time) reaches a wall of its cell, and which: 1 +x, 2 -x, 3 +y, 4 -y."""
+    vx = vel[i, 0]
+    vy = vel[i, 1]
+    best = math.inf
+    kind = 0
+    if vx > 0.0:
+        best = ((cx[i] + 1) * ell - pos[i, 0]) / vx
+        kind = 1
+    elif vx < 0.0:
+        best = (cx[i] * ell - pos[i, 0]) / vx
+        kind = 2
+    if vy > 0.0:
+        ty = ((cy[i] + 1) * ell - pos[i, 1]) / vy
+        if ty < best:
+            best = ty
+            kind = 3
+    elif vy < 0.0:
+        ty = (cy[i] * ell - pos[i, 1]) / vy
+        if ty < best:
+            best = ty
+            kind = 4
+    return max(best, 0.0), kind
+
+
+@njit(inline="always")
+def _predict(i, t, full, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount,
+             ev_time, ev_kind, M, ell, box, sig2):
+    """Next event of disc i (moved to t): ev_time[i], ev_kind[i] (0 collision, 1-4 a cell wall).
+
+    ``full``: search the 3 x 3 cells for the earliest collision (col_* [i]); otherwise i just
+    entered its cell through wall ``full`` = -kind and only the 3 cells that entered its
+    neighbourhood are searched, the collision already found among the 6 others being kept
+    (it is checked for staleness when it comes due).
+    """
+    if full > 0:
+        best = math.inf
+        partner = -1
+        for ox in range(-1, 2):
+            for oy in range(-1, 2):
+                best, partner = _scan(i, t, cx[i] + ox, cy[i] + oy, pos, vel, tl, head, nxt, M, box, sig2, best, partner)
+        if partner >= 0:
+            col_pcount[i] = count[partner]
+    else:
+        best = col_time[i] - t
+        best0 = best
+        partner = col_partner[i]
+        kind = -full
+        for o in range(-1, 2):
+            if kind == 1:
+                gx = cx[i] + 1
+                gy = cy[i] + o
+            elif kind == 2:
+                gx = cx[i] - 1
+                gy = cy[i] + o
+            elif kind == 3:
+                gx = cx[i] + o
+                gy = cy[i] + 1
+            else:
+                gx = cx[i] + o
+                gy = cy[i] - 1
+            best, partner = _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner)
+        if best < best0:  # a new partner (else the kept one keeps the counter it was predicted with)
+            col_pcount[i] = count[partner]
+    col_partner[i] = partner
+    col_time[i] = t + best
+    tw, kind = _walls(i, pos, vel, cx, cy, ell)
+    if partner >= 0 and best <= tw:
+        ev_time[i] = t + best
+        ev_kind[i] = 0
+    else:
+        ev_time[i] = t + tw
+        ev_kind[i] = kind
+
+
+@njit(inline="always")
+def _move(i, t, pos, vel, tl):
+    dt = t - tl[i]
+    pos[i, 0] += vel[i, 0] * dt
+    pos[i, 1] += vel[i, 1] * dt
+    tl[i] = t
+
+
+# ------------------------------------------------------------------------------ the rule
+
+
+@njit(inline="always")
+def _collide(i, j, nx, ny, vel, w, r_n, rtm, mu, q, a, m):
+    """``roughgas.collision.collide`` for discs i (1) and j (2), normal n from i to j, in place."""
+    tx = -ny
+    ty = nx
+    gx = vel[i, 0] - vel[j, 0]
+    gy = vel[i, 1] - vel[j, 1]
+    gn = gx * nx + gy * ny
+    gct = (gx * tx + gy * ty) + a * (w[i] + w[j])
+    rt = rtm
+    if math.isfinite(mu):
+        k = (1.0 + r_n) * (1.0 + 1.0 / q)
+        agct = abs(gct)
+        if agct > 0.0:
+            rc = -1.0 + mu * k * (abs(gn) / agct)
+        elif mu > 0.0:
+            rc = math.inf
+        else:
+            rc = -1.0
+        if rc < rt:
+            rt = rc
+    jn = -0.5 * m * (1.0 + r_n) * gn
+    jt = -m * (q * (1.0 + rt) / (2.0 * (1.0 + q))) * gct
+    ix = jn * nx + jt * tx
+    iy = jn * ny + jt * ty
+    vel[i, 0] += ix / m
+    vel[i, 1] += iy / m
+    vel[j, 0] -= ix / m
+    vel[j, 1] -= iy / m
+    dw = jt / (q * m * a)
+    w[i] += dw
+    w[j] += dw
+
+
+# ------------------------------------------------------------------------------ samples
+
+
+@njit(inline="always")
+def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, out_loc, k):
+    """T_tr = m <|v - V|^2>/2, T_rot = I <w^2>, and T_tr relative to the mean flow of an lc x lc
+    grid, m sum |v - u_cell|^2 / (2 (N - occupied cells)) (``roughgas.integrator.observables``)."""
+    N = vel.shape[0]
+    sx = 0.0
+    sy = 0.0
+    s2 = 0.0
+    sr = 0.0
+    for c in range(lc * lc):
+        cnt[c] = 0.0
+        us[c, 0] = 0.0
+        us[c, 1] = 0.0
+    side = box / lc
+    for p in range(N):
+        vx = vel[p, 0]
+        vy = vel[p, 1]
+        sx += vx
+        sy += vy
+        s2 += vx * vx + vy * vy
+        sr += w[p] * w[p]
+        dt = t - tl[p]
+        x = pos[p, 0] + vx * dt
+        y = pos[p, 1] + vy * dt
+        x -= box * math.floor(x / box)
+        y -= box * math.floor(y / box)
+        gx = min(max(int(math.floor(x / side)), 0), lc - 1)
+        gy = min(max(int(math.floor(y / side)), 0), lc - 1)
+        c = gx * lc + gy
+        cnt[c] += 1.0
+        us[c, 0] += vx
+        us[c, 1] += vy
+    out_tr[k] = 0.5 * m * (s2 / N - (sx / N) ** 2 - (sy / N) ** 2)
+    out_rot[k] = inertia * sr / N
+    occupied = 0
+    for c in range(lc * lc):
+        if cnt[c] > 0.0:
+            occupied += 1
+            us[c, 0] /= cnt[c]
+            us[c, 1] /= cnt[c]
+    sl = 0.0
+    for p in range(N):
+        dt = t - tl[p]
+        x = pos[p, 0] + vel[p, 0] * dt
+        y = pos[p, 1] + vel[p, 1] * dt
+        x -= box * math.floor(x / box)
+        y -= box * math.floor(y / box)
+        gx = min(max(int(math.floor(x / side)), 0), lc - 1)
+        gy = min(max(int(math.floor(y / side)), 0), lc - 1)
+        c = gx * lc + gy
+        rx = vel[p, 0] - us[c, 0]
+        ry = vel[p, 1] - us[c, 1]
+        sl += rx * rx + ry * ry
+    out_loc[k] = 0.5 * m * sl / max(N - occupied, 1)
+
+
+# ------------------------------------------------------------------------------ the event loop
+
+
+@njit(**_JIT)
+def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
+             base, counter, next_kick, lc, counts, stats, out_tr, out_rot, out_loc, out_coll, log,
+             zk, zw, zf, zr):
+    """Advance one system through the target times ``targets`` (increasing, from t = 0 of the call).
+
+    In place: pos (N, 2) in [0, L) at t = 0 -> at targets[-1]; vel, w; age (N,) time since each
+    disc's last collision (TC model; updated). counts (int64, COUNT_NAMES) and stats[0] (largest
+    overlap / sigma) accumulate. Returns (counter, time from targets[-1] to the next kick).
+    """
+    N = pos_io.shape[0]
+    M = int(math.floor(box / max(cell_side, sigma)))
+    ell = box / M
+    sig2 = sigma * sigma
+    a = 0.5 * sigma
+    inertia = q * m * a * a
+    half = 0.5 * box
+    # calendar state, rebuilt from the positions. Each disc's x, y, v_x, v_y and own time sit in
+    # one 40-byte row (a prediction reads them for ~4 neighbours: one cache line each instead of
+    # three; the kernel's working set exceeds the L2 cache at N ~ 1e4)
+    rows = np.empty((N, 5))
+    for p in range(N):
+        rows[p, 0] = pos_io[p, 0]
+        rows[p, 1] = pos_io[p, 1]
+        rows[p, 2] = vel_io[p, 0]
+        rows[p, 3] = vel_io[p, 1]
+        rows[p, 4] = 0.0
+    pos = rows[:, 0:2]
+    vel = rows[:, 2:4]
+    tl = rows[:, 4]
+    tlast = np.empty(N)
+    for p in range(N):
+        tlast[p] = -age[p]
+    cx = np.empty(N, np.int32)
+    cy = np.empty(N, np.int32)
+    head = np.full(M * M, -1, np.int32)
+    nxt = np.empty(N, np.int32)
+    prv = np.empty(N, np.int32)
+    count = np.zeros(N, np.int32)
+    ev_time = np.empty(N)
+    ev_kind = np.empty(N, np.int8)
+    col_time = np.empty(N)
+    col_partner = np.full(N, -1, np.int32)
+    col_pcount = np.zeros(N, np.int32)
+    heap = np.empty(N, np.int32)
+    hpos = np.empty(N, np.int32)
+    cnt = np.empty(lc * lc)
+    us = np.empty((lc * lc, 2))
+    zbuf = np.empty((N, 2))
+    for p in range(N):
+        gx = min(max(int(math.floor(pos[p, 0] / ell)), 0), M - 1)
+        gy = min(max(int(math.floor(pos[p, 1] / ell)), 0), M - 1)
+        cx[p] = gx
+        cy[p] = gy
+        _cell_insert(head, nxt, prv, gx * M + gy, p)
+    for p in range(N):
+        _predict(p, 0.0, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+    counts[_C_PRED] += N
+    _heapify(heap, hpos, ev_time)
+    kicks_on = xi0 > 0.0 and (kick_rate > 0.0 or kick_mode == 1)
+    if not kicks_on:
+        next_kick = math.inf
+    n_log = 0
+    cap_log = log.shape[0]
+    t = 0.0
+    for k in range(targets.shape[0]):
+        t_target = targets[k]
+        while True:
+            i = heap[0]
+            te = ev_time[i]
+            if next_kick <= te and next_kick < t_target:
+                t = next_kick
+                if kick_mode == 0:
+                    z1 = _word(base, counter)
+                    counter += np.uint64(1)
+                    ki = np.int64(((z1 >> np.uint64(32)) * np.uint64(N)) >> np.uint64(32))
+                    kj = np.int64(((z1 & np.uint64(0xFFFFFFFF)) * np.uint64(N - 1)) >> np.uint64(32))
+                    if kj >= ki:
+                        kj += 1
+                    zx, counter = _normal(base, counter, zk, zw, zf, zr)
+                    zy, counter = _normal(base, counter, zk, zw, zf, zr)
+                    s = xi0 * math.sqrt(0.5 * (N - 1) / kick_rate)
+                    _move(ki, t, pos, vel, tl)
+                    _move(kj, t, pos, vel, tl)
+                    vel[ki, 0] += s * zx
+                    vel[ki, 1] += s * zy
+                    vel[kj, 0] -= s * zx
+                    vel[kj, 1] -= s * zy
+                    count[ki] += 1
+                    count[kj] += 1
+                    _predict(ki, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    _heap_update(heap, hpos, ev_time, ki)
+                    _predict(kj, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    _heap_update(heap, hpos, ev_time, kj)
+                    counts[_C_PRED] += 2
+                    u = _uniform(_word(base, counter))
+                    counter += np.uint64(1)
+                    next_kick = t - math.log(u) / kick_rate
+                    counts[_C_KICK] += 1
+                else:
+                    amp = xi0 * math.sqrt(kick_dt)
+                    mx = 0.0
+                    my = 0.0
+                    for p in range(N):
+                        _move(p, t, pos, vel, tl)
+                        zx, counter = _normal(base, counter, zk, zw, zf, zr)
+                        zy, counter = _normal(base, counter, zk, zw, zf, zr)
+                        zbuf[p, 0] = zx
+                        zbuf[p, 1] = zy
+                        mx += zx
+                        my += zy
+                    mx /= N
+                    my /= N
+                    for p in range(N):
+                        vel[p, 0] += amp * (zbuf[p, 0] - mx)
+                        vel[p, 1] += amp * (zbuf[p, 1] - my)
+                        count[p] += 1
+                    for p in range(N):
+                        _predict(p, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    _heapify(heap, hpos, ev_time)
+                    counts[_C_PRED] += N
+                    counts[_C_REBUILD] += 1
+                    counts[_C_KICK] += N
+                    next_kick = t + kick_dt
+                continue
+            if te >= t_target:
+                break
+            t = te
+            kind = ev_kind[i]
+            if kind == 0:
+                j = col_partner[i]
+                if count[j] != col_pcount[i]:
+                    counts[_C_STALE] += 1
+                    _move(i, t, pos, vel, tl)
+                    _predict(i, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    _heap_update(heap, hpos, ev_time, i)
+                    counts[_C_PRED] += 1
+                    continue
+                _move(i, t, pos, vel, tl)
+                _move(j, t, pos, vel, tl)
+                dx = pos[j, 0] - pos[i, 0]
+                dy = pos[j, 1] - pos[i, 1]
+                if dx > half:
+                    dx -= box
+                elif dx < -half:
+                    dx += box
+                if dy > half:
+                    dy -= box
+                elif dy < -half:
+                    dy += box
+                dist = math.sqrt(dx * dx + dy * dy)
+                overlap = 1.0 - dist / sigma
+                if overlap > stats[0]:
+                    stats[0] = overlap
+                if overlap > OVERLAP_TOL:
+                    counts[_C_CORR] += 1
+                nx = dx / dist
+                ny = dy / dist
+                rn_eff = r_n
+                if r_n < 1.0 and (t - tlast[i] < tc or t - tlast[j] < tc):
+                    rn_eff = 1.0
+                    counts[_C_GUARD] += 1
+                if n_log < cap_log:
+                    log[n_log, 0] = i
+                    log[n_log, 1] = j
+                    log[n_log, 2] = nx
+                    log[n_log, 3] = ny
+                    log[n_log, 4] = vel[i, 0]
+                    log[n_log, 5] = vel[i, 1]
+                    log[n_log, 6] = vel[j, 0]
+                    log[n_log, 7] = vel[j, 1]
+                    log[n_log, 8] = w[i]
+                    log[n_log, 9] = w[j]
+                _collide(i, j, nx, ny, vel, w, rn_eff, rtm, mu, q, a, m)
+                if n_log < cap_log:
+                    log[n_log, 10] = vel[i, 0]
+                    log[n_log, 11] = vel[i, 1]
+                    log[n_log, 12] = vel[j, 0]
+                    log[n_log, 13] = vel[j, 1]
+                    log[n_log, 14] = w[i]
+                    log[n_log, 15] = w[j]
+                    log[n_log, 16] = rn_eff
+                    log[n_log, 17] = t
+                    log[n_log, 18] = overlap
+                    n_log += 1
+                tlast[i] = t
+                tlast[j] = t
+                count[i] += 1
+                count[j] += 1
+                counts[_C_COLL] += 1
+                _predict(i, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                _heap_update(heap, hpos, ev_time, i)
+                _predict(j, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                _heap_update(heap, hpos, ev_time, j)
+                counts[_C_PRED] += 2
+            else:
+                _move(i, t, pos, vel, tl)
+                c_old = cx[i] * M + cy[i]
+                if kind == 1:
+                    cx[i] += 1
+                    if cx[i] == M:
+                        cx[i] = 0
+                        pos[i, 0] -= box
+                elif kind == 2:
+                    cx[i] -= 1
+                    if cx[i] < 0:
+                        cx[i] = M - 1
+                        pos[i, 0] += box
+                elif kind == 3:
+                    cy[i] += 1
+                    if cy[i] == M:
+                        cy[i] = 0
+                        pos[i, 1] -= box
+                else:
+                    cy[i] -= 1
+                    if cy[i] < 0:
+                        cy[i] = M - 1
+                        pos[i, 1] += box
+                _cell_remove(head, nxt, prv, c_old, i)
+                _cell_insert(head, nxt, prv, cx[i] * M + cy[i], i)
+                counts[_C_CROSS] += 1
+                _predict(i, t, -kind, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                _heap_update(heap, hpos, ev_time, i)
+                counts[_C_PRED] += 1
+        t = t_target
+        _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, out_loc, k)
+        out_coll[k] = counts[_C_COLL]
+    # end of the call: every disc at t, inside the box
+    for p in range(N):
+        _move(p, t, pos, vel, tl)
+        for d in range(2):
+            x = pos[p, d] - box * math.floor(pos[p, d] / box)
+            if x >= box:
+                x -= box
+            pos[p, d] = x
+        age[p] = t - tlast[p]
+        pos_io[p, 0] = pos[p, 0]
+        pos_io[p, 1] = pos[p, 1]
+        vel_io[p, 0] = vel[p, 0]
+        vel_io[p, 1] = vel[p, 1]
+    return counter, next_kick - t
+
+
+@njit(**_JIT)
+def observe(pos, vel, w, box, lc, m, inertia):
+    """(T_tr, T_rot, T_tr_local) of discs at ``pos`` (one common time), as the event loop samples them."""
+    N = pos.shape[0]
+    tl = np.zeros(N)
+    out = np.empty(3)
+    _sample(0.0, pos, vel, w, tl, box, lc, m, inertia, np.empty(lc * lc), np.empty((lc * lc, 2)), out[0:1], out[1:2],
+            out[2:3], 0)
+    return out[0], out[1], out[2]
+
+
+@njit(**_JIT)
+def min_distance(pos, box):
+    """Smallest minimum-image distance between two of the discs at ``pos`` (cell search, O(N))."""
+    N = pos.shape[0]
+    M = max(int(math.floor(box / 1.0)), 1)
+    M = min(M, max(int(math.sqrt(N)), 1))
+    if M < 3:
+        M = 1
+    ell = box / M
+    head = np.full(M * M, -1, np.int64)
+    nxt = np.empty(N, np.int64)
+    cx = np.empty(N, np.int32)
+    cy = np.empty(N, np.int32)
+    for p in range(N):
+        gx = min(max(int(math.floor(pos[p, 0] / ell)), 0), M - 1)
+        gy = min(max(int(math.floor(pos[p, 1] / ell)), 0), M - 1)
+        cx[p] = gx
+        cy[p] = gy
+        nxt[p] = head[gx * M + gy]
+        head[gx * M + gy] = p
+    best = math.inf
+    half = 0.5 * box
+    rng = 1 if M >= 3 else 0
+    for i in range(N):
+        for ox in range(-rng, rng + 1):
+            for oy in range(-rng, rng + 1):
+                gx = (cx[i] + ox) % M
+                gy = (cy[i] + oy) % M
+                j = head[gx * M + gy]
+                while j >= 0:
+                    if j > i:
+                        dx = pos[i, 0] - pos[j, 0]
+                        dy = pos[i, 1] - pos[j, 1]
+                        if dx > half:
+                            dx -= box
+                        elif dx < -half:
+                            dx += box
+                        if dy > half:
+                            dy -= box
+                        elif dy < -half:
+                            dy += box
+                        d = math.sqrt(dx * dx + dy * dy)
+                        if d < best:
+                            best = d
+                    j = nxt[j]
+    return best
+
+
+def cell_size(N: int, box: float, sigma: float) -> float:
+    """Side of the kernel's cells [length]: max(sigma, CELL_SIDE / sqrt(n)), n = N / L^2, then L / floor(L / side)."""
+    side = max(sigma, CELL_SIDE * box / math.sqrt(N))
+    return box / int(math.floor(box / side))
+
+
+def compiled_signatures() -> int:
+    """How many type signatures of the event loop this process has compiled or loaded from the cache."""
+    return len(_advance.signatures)
+
+
+def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode=0,
+            kick_dt=0.0, base, counter, next_kick, local_cells, counts, stats, log=None, cell_side=None):
+    """Advance one system through ``targets`` [time, from 0 at the call's start] (NumPy, in place).
+
+    Args: pos (N, 2) in [0, box), vel (N, 2), w (N,), age (N,) [float64, C-contiguous, updated in
+    place]; box L, sigma, mass, q (I = q m (sigma/2)^2); the rule r_n, rtm (r_t^m), mu; tc: the TC
+    model's time [time]; xi0 [velocity/sqrt(time)] (0: no driving); kick_rate Lambda [pair kicks
+    per time] (kick_mode 0) or kick_dt (kick_mode 1: every disc every kick_dt); base, counter:
+    the random stream; next_kick: time from t = 0 to the first kick; local_cells: grid of the
+    local temperature; counts (int64, ``COUNT_NAMES``) and stats (float64, [max overlap / sigma])
+    accumulate; log: optional (cap, LOG_COLUMNS) array filled with the first cap collisions.
+
+    Returns (samples, counter, next_kick) with samples a dict of (K,) arrays T_tr, T_rot,
+    T_tr_local [energy] and collisions (cumulative ``counts[0]``) at the targets.
+    """
+    K = len(targets)
+    out = {"T_tr": np.empty(K), "T_rot": np.empty(K), "T_tr_local": np.empty(K), "collisions": np.empty(K, np.int64)}
+    if log is None:
+        log = np.zeros((0, LOG_COLUMNS))
+    cell_side = cell_size(pos.shape[0], box, sigma) if cell_side is None else cell_side
+    if int(math.floor(box / max(cell_side, sigma))) < 3:
+        raise ValueError(f"box = {box:g} holds fewer than 3 cells of side {max(cell_side, sigma):g}")
+    counter, nk = _advance(pos, vel, w, age, np.ascontiguousarray(targets, np.float64), float(box), float(sigma),
+                           float(cell_side),
+                           float(mass), float(q), float(r_n), float(rtm), float(mu), float(tc), float(xi0),
+                           float(kick_rate), int(kick_mode), float(kick_dt), np.uint64(base), np.uint64(counter),
+                           float(next_kick), int(local_cells), counts, stats, out["T_tr"], out["T_rot"],
+                           out["T_tr_local"], out["collisions"], log, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
+    return out, int(counter), float(nk)
