@@ -148,6 +148,14 @@ def _heapify(heap, hpos, key):
         _sift_down(heap, hpos, key, p)
 
 
+@njit(**_JIT)
+def _normal_pair(base, counter, zk, zw, zf, zr):
+    """Two N(0, 1) variates (the ziggurat of ``roughgas.dsmc_sequential``); returns (x, y, counter)."""
+    x, counter = _normal(base, counter, zk, zw, zf, zr)
+    y, counter = _normal(base, counter, zk, zw, zf, zr)
+    return x, y, counter
+
+
 # ------------------------------------------------------------------------------ cells
 
 
@@ -298,6 +306,13 @@ def _predict(i, t, full, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_p
         ev_kind[i] = kind
 
 
+@njit(**_JIT)
+def _predict_all(t, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2):
+    """Every disc's next event (all at time t)."""
+    for p in range(pos.shape[0]):
+        _predict(p, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+
+
 @njit(inline="always")
 def _move(i, t, pos, vel, tl):
     dt = t - tl[i]
@@ -343,10 +358,67 @@ def _collide(i, j, nx, ny, vel, w, r_n, rtm, mu, q, a, m):
     w[j] += dw
 
 
+@njit(inline="always")
+def _collision(i, j, t, pos, vel, w, tl, tlast, count, counts, stats, log, n_log, box, sigma, r_n, rtm, mu, tc, q, a, m):
+    """Discs i and j (predicted to touch at t) collide: the rule with the TC guard, counters, log row n_log."""
+    _move(i, t, pos, vel, tl)
+    _move(j, t, pos, vel, tl)
+    half = 0.5 * box
+    dx = pos[j, 0] - pos[i, 0]
+    dy = pos[j, 1] - pos[i, 1]
+    if dx > half:
+        dx -= box
+    elif dx < -half:
+        dx += box
+    if dy > half:
+        dy -= box
+    elif dy < -half:
+        dy += box
+    dist = math.sqrt(dx * dx + dy * dy)
+    overlap = 1.0 - dist / sigma
+    if overlap > stats[0]:
+        stats[0] = overlap
+    if overlap > OVERLAP_TOL:
+        counts[_C_CORR] += 1
+    nx = dx / dist
+    ny = dy / dist
+    rn_eff = r_n
+    if r_n < 1.0 and (t - tlast[i] < tc or t - tlast[j] < tc):
+        rn_eff = 1.0
+        counts[_C_GUARD] += 1
+    if n_log < log.shape[0]:
+        log[n_log, 0] = i
+        log[n_log, 1] = j
+        log[n_log, 2] = nx
+        log[n_log, 3] = ny
+        log[n_log, 4] = vel[i, 0]
+        log[n_log, 5] = vel[i, 1]
+        log[n_log, 6] = vel[j, 0]
+        log[n_log, 7] = vel[j, 1]
+        log[n_log, 8] = w[i]
+        log[n_log, 9] = w[j]
+    _collide(i, j, nx, ny, vel, w, rn_eff, rtm, mu, q, a, m)
+    if n_log < log.shape[0]:
+        log[n_log, 10] = vel[i, 0]
+        log[n_log, 11] = vel[i, 1]
+        log[n_log, 12] = vel[j, 0]
+        log[n_log, 13] = vel[j, 1]
+        log[n_log, 14] = w[i]
+        log[n_log, 15] = w[j]
+        log[n_log, 16] = rn_eff
+        log[n_log, 17] = t
+        log[n_log, 18] = overlap
+    tlast[i] = t
+    tlast[j] = t
+    count[i] += 1
+    count[j] += 1
+    counts[_C_COLL] += 1
+
+
 # ------------------------------------------------------------------------------ samples
 
 
-@njit(inline="always")
+@njit(**_JIT)
 def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, out_loc, k):
     """T_tr = m <|v - V|^2>/2, T_rot = I <w^2>, and T_tr relative to the mean flow of an lc x lc
     grid, m sum |v - u_cell|^2 / (2 (N - occupied cells)) (``roughgas.integrator.observables``)."""
@@ -460,8 +532,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
         cx[p] = gx
         cy[p] = gy
         _cell_insert(head, nxt, prv, gx * M + gy, p)
-    for p in range(N):
-        _predict(p, 0.0, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+    _predict_all(0.0, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
     counts[_C_PRED] += N
     _heapify(heap, hpos, ev_time)
     kicks_on = xi0 > 0.0 and (kick_rate > 0.0 or kick_mode == 1)
@@ -475,6 +546,9 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
         while True:
             i = heap[0]
             te = ev_time[i]
+            p1 = -1
+            p2 = -1
+            f1 = 1
             if next_kick <= te and next_kick < t_target:
                 t = next_kick
                 if kick_mode == 0:
@@ -484,8 +558,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                     kj = np.int64(((z1 & np.uint64(0xFFFFFFFF)) * np.uint64(N - 1)) >> np.uint64(32))
                     if kj >= ki:
                         kj += 1
-                    zx, counter = _normal(base, counter, zk, zw, zf, zr)
-                    zy, counter = _normal(base, counter, zk, zw, zf, zr)
+                    zx, zy, counter = _normal_pair(base, counter, zk, zw, zf, zr)
                     s = xi0 * math.sqrt(0.5 * (N - 1) / kick_rate)
                     _move(ki, t, pos, vel, tl)
                     _move(kj, t, pos, vel, tl)
@@ -495,11 +568,8 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                     vel[kj, 1] -= s * zy
                     count[ki] += 1
                     count[kj] += 1
-                    _predict(ki, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
-                    _heap_update(heap, hpos, ev_time, ki)
-                    _predict(kj, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
-                    _heap_update(heap, hpos, ev_time, kj)
-                    counts[_C_PRED] += 2
+                    p1 = ki
+                    p2 = kj
                     u = _uniform(_word(base, counter))
                     counter += np.uint64(1)
                     next_kick = t - math.log(u) / kick_rate
@@ -510,8 +580,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                     my = 0.0
                     for p in range(N):
                         _move(p, t, pos, vel, tl)
-                        zx, counter = _normal(base, counter, zk, zw, zf, zr)
-                        zy, counter = _normal(base, counter, zk, zw, zf, zr)
+                        zx, zy, counter = _normal_pair(base, counter, zk, zw, zf, zr)
                         zbuf[p, 0] = zx
                         zbuf[p, 1] = zy
                         mx += zx
@@ -522,85 +591,31 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                         vel[p, 0] += amp * (zbuf[p, 0] - mx)
                         vel[p, 1] += amp * (zbuf[p, 1] - my)
                         count[p] += 1
-                    for p in range(N):
-                        _predict(p, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    _predict_all(t, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
                     _heapify(heap, hpos, ev_time)
                     counts[_C_PRED] += N
                     counts[_C_REBUILD] += 1
                     counts[_C_KICK] += N
                     next_kick = t + kick_dt
-                continue
-            if te >= t_target:
+            elif te >= t_target:
                 break
-            t = te
-            kind = ev_kind[i]
-            if kind == 0:
+            elif ev_kind[i] == 0:
+                t = te
                 j = col_partner[i]
                 if count[j] != col_pcount[i]:
                     counts[_C_STALE] += 1
                     _move(i, t, pos, vel, tl)
-                    _predict(i, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
-                    _heap_update(heap, hpos, ev_time, i)
-                    counts[_C_PRED] += 1
-                    continue
-                _move(i, t, pos, vel, tl)
-                _move(j, t, pos, vel, tl)
-                dx = pos[j, 0] - pos[i, 0]
-                dy = pos[j, 1] - pos[i, 1]
-                if dx > half:
-                    dx -= box
-                elif dx < -half:
-                    dx += box
-                if dy > half:
-                    dy -= box
-                elif dy < -half:
-                    dy += box
-                dist = math.sqrt(dx * dx + dy * dy)
-                overlap = 1.0 - dist / sigma
-                if overlap > stats[0]:
-                    stats[0] = overlap
-                if overlap > OVERLAP_TOL:
-                    counts[_C_CORR] += 1
-                nx = dx / dist
-                ny = dy / dist
-                rn_eff = r_n
-                if r_n < 1.0 and (t - tlast[i] < tc or t - tlast[j] < tc):
-                    rn_eff = 1.0
-                    counts[_C_GUARD] += 1
-                if n_log < cap_log:
-                    log[n_log, 0] = i
-                    log[n_log, 1] = j
-                    log[n_log, 2] = nx
-                    log[n_log, 3] = ny
-                    log[n_log, 4] = vel[i, 0]
-                    log[n_log, 5] = vel[i, 1]
-                    log[n_log, 6] = vel[j, 0]
-                    log[n_log, 7] = vel[j, 1]
-                    log[n_log, 8] = w[i]
-                    log[n_log, 9] = w[j]
-                _collide(i, j, nx, ny, vel, w, rn_eff, rtm, mu, q, a, m)
-                if n_log < cap_log:
-                    log[n_log, 10] = vel[i, 0]
-                    log[n_log, 11] = vel[i, 1]
-                    log[n_log, 12] = vel[j, 0]
-                    log[n_log, 13] = vel[j, 1]
-                    log[n_log, 14] = w[i]
-                    log[n_log, 15] = w[j]
-                    log[n_log, 16] = rn_eff
-                    log[n_log, 17] = t
-                    log[n_log, 18] = overlap
-                    n_log += 1
-                tlast[i] = t
-                tlast[j] = t
-                count[i] += 1
-                count[j] += 1
-                counts[_C_COLL] += 1
-                _predict(i, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
-                _heap_update(heap, hpos, ev_time, i)
-                _predict(j, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
-                _heap_update(heap, hpos, ev_time, j)
-                counts[_C_PRED] += 2
+                    p1 = i
+                else:
+                    _collision(i, j, t, pos, vel, w, tl, tlast, count, counts, stats, log, n_log, box, sigma, r_n, rtm,
+                               mu, tc, q, a, m)
+                    if n_log < cap_log:
+                        n_log += 1
+                    p1 = i
+                    p2 = j
             else:
+                t = te
+                kind = ev_kind[i]
                 _move(i, t, pos, vel, tl)
                 c_old = cx[i] * M + cy[i]
                 if kind == 1:
@@ -626,9 +641,15 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                 _cell_remove(head, nxt, prv, c_old, i)
                 _cell_insert(head, nxt, prv, cx[i] * M + cy[i], i)
                 counts[_C_CROSS] += 1
-                _predict(i, t, -kind, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
-                _heap_update(heap, hpos, ev_time, i)
-                counts[_C_PRED] += 1
+                p1 = i
+                f1 = -kind
+            # the discs whose trajectories (or cells) changed predict their next events
+            for r in range(2):
+                d = p1 if r == 0 else p2
+                if d >= 0:
+                    _predict(d, t, f1 if r == 0 else 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    _heap_update(heap, hpos, ev_time, d)
+                    counts[_C_PRED] += 1
         t = t_target
         _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, out_loc, k)
         out_coll[k] = counts[_C_COLL]
