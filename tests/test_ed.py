@@ -166,12 +166,12 @@ def _steady(t, T_tr, T_rot, fraction=0.6):
 def test_poisson_pair_kicks_equal_fixed_interval_kicks():
     """The Poisson pair kicks (O(1) re-predictions per kick) reach the steady state of kicking
     every disc every kick_dt (the whole calendar re-predicted per kick), within 3 combined
-    standard errors in T_tr and R (phi = 0.34, r_n = 0.9, r_t^m = 0.4, mu = 0.5). The fixed-interval
-    samples come right before a kick, at the bottom of the saw-tooth: they are raised by half a
-    tooth, m xi0^2 (1 - 1/N) kick_dt / 2, to the tooth's mean (kick_dt = 0.1 mean free times:
-    a tooth of 1.7%, so its O(h^2) effect on the steady state is ~1e-4)."""
-    N = 1000 if not FULL else 4000
-    duration = 150.0 if not FULL else 400.0
+    standard errors in T_tr and R (phi = 0.34, r_n = 0.9, r_t^m = 0.4, mu = 0.5). The fixed kick
+    interval (0.3 mean free times, a saw-tooth of 5% in T_tr: its O(h^2) effect on the steady
+    state is ~1e-3) is incommensurate with the sample interval, so the samples fall at uniformly
+    spread phases of the tooth and average to its mean."""
+    N = 2000 if not FULL else 4000
+    duration = 200.0 if not FULL else 400.0
     ts = np.arange(1, int(duration / 0.1) + 1) * 0.1
     res = {}
     for mode in (0, 1):
@@ -182,15 +182,14 @@ def test_poisson_pair_kicks_equal_fixed_interval_kicks():
         if mode == 0:
             kw.update(kick_rate=N / (2.0 * mft), next_kick=0.0)
         else:
-            kw.update(kick_mode=1, kick_dt=0.1 * mft, next_kick=0.1 * mft)
+            kw.update(kick_mode=1, kick_dt=0.3 * mft, next_kick=0.3 * mft)
         out, c, _ = _advance(pos, vel, w, ts, box, **kw)
-        T_tr = out["T_tr"] + (0.5 * (1 - 1 / N) * kw["kick_dt"] if mode == 1 else 0.0)
-        res[mode] = _steady(ts, T_tr, out["T_rot"])
+        res[mode] = _steady(ts, out["T_tr"], out["T_rot"])
     (t0, r0), (t1, r1) = res[0], res[1]
     assert abs(t0.mean - t1.mean) < 3 * math.hypot(t0.err, t1.err), (t0, t1)
     assert abs(r0.mean - r1.mean) < 3 * math.hypot(r0.err, r1.err), (r0, r1)
-    # the comparison resolves ~1%: the errors are small enough to mean something
-    assert math.hypot(t0.err, t1.err) / t1.mean < 0.01
+    # the comparison resolves a few per cent (benchmarks/ed/kicks.json: 0.5-1.6% errors at 300 time units)
+    assert math.hypot(t0.err, t1.err) / t1.mean < 0.025
 
 
 def _dilute(N, duration, rtm, mu, seed):

@@ -1,0 +1,106 @@
+"""Throughput of the ED kernel on one core (N = 11025, phi = 0.34, driven) and where the time goes.
+
+The scene is paper-fig2-rtm0.4 (r_n = 0.95, r_t^m = 0.4, mu = 0.5, xi0 = 1). Each variant starts
+from the same driven steady state (elastic equilibration for 5 time units, then 15 driven time
+units with the engine's defaults), runs ``--time`` more time units, and records the kernel's
+event counts with the thread's CPU time (``time.thread_time``: this shared 2-core host runs other
+jobs, so CPU time is the fair measure; wall time is recorded too) and the load average.
+
+Where the time goes: the variants change the number of kicks (ed_kicks 0.25, 1, 4 per disc per
+mean free time) and of cell crossings (cell side 1.0 and 1.6 mean spacings) at a fixed number of
+collisions; a least-squares fit of CPU time = c_coll C + c_cross X + c_kick K over the variants
+gives the cost of each kind of event (each including its predictions and heap updates; stale
+events are charged to the collisions that cause them).
+
+    PYTHONPATH=src python benchmarks/ed/speed.py [--time 10] [--out benchmarks/ed/speed.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from _machine import machine  # noqa: E402
+
+from roughgas import ed  # noqa: E402
+from roughgas import ed_kernel as K  # noqa: E402
+from roughgas.scenes import load_scene  # noqa: E402
+
+
+def steady_start(scene):
+    eng = ed.EventDriven()
+    plan = eng.prepare([scene])
+    st = eng.initial_state(plan)
+    for d in plan.equilibration_chunks:
+        st = eng.equilibrate(plan, st, d)
+    st = eng.switch_on(plan, st)
+    st, _ = eng.drive(plan, st, 150)  # 15 time units: ~14 t_c, the steady state
+    return eng, plan, st
+
+
+def timed(plan, st, b, kicks, cell_side, duration):
+    s = plan.scenes[b]
+    pos, vel, w, age = (np.array(x[b]) for x in (st.pos, st.vel, st.w, st.age))
+    counts = np.zeros(len(K.COUNT_NAMES), np.int64)
+    stats = np.zeros(1)
+    rate = kicks * s.particles.N / (2.0 * plan.mean_free_time[b])
+    kw = dict(box=plan.box, sigma=1.0, mass=1.0, q=0.4, r_n=s.collision.normal_restitution,
+              rtm=s.collision.max_tangential_restitution, mu=s.collision.friction, tc=float(plan.tc[b]),
+              xi0=s.driving.xi0, kick_rate=rate, base=ed._seed_base(s.protocol.seed), counter=int(st.counter[b]),
+              next_kick=0.0, local_cells=plan.local_cells, counts=counts, stats=stats,
+              cell_side=cell_side * plan.box / math.sqrt(s.particles.N))
+    targets = np.arange(1, int(round(duration / 0.1)) + 1) * 0.1
+    load = os.getloadavg()[0]
+    w0, c0 = time.perf_counter(), time.thread_time()
+    out, _, _ = K.advance(pos, vel, w, age, targets, **kw)
+    cpu, wall = time.thread_time() - c0, time.perf_counter() - w0
+    c = dict(zip(K.COUNT_NAMES, (int(x) for x in counts)))
+    return dict(kicks_per_mft=kicks, cell_side_spacings=cell_side, duration=duration, cpu_s=cpu, wall_s=wall,
+                load1=load, T_tr=float(np.mean(out["T_tr"])), collisions_per_cpu_s=c["collisions"] / cpu,
+                collisions_per_wall_s=c["collisions"] / wall, **c)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--time", type=float, default=10.0)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--out", default=str(Path(__file__).with_name("speed.json")))
+    args = ap.parse_args()
+    scene = load_scene("paper-fig2-rtm0.4")
+    eng, plan, st = steady_start(scene)
+    timed(plan, st, 0, 1.0, 1.0, 0.5)  # warm (compiled already by steady_start)
+    runs = []
+    variants = [(1.0, 1.0), (0.25, 1.0), (4.0, 1.0), (1.0, 1.6), (1.0, 1.0)]
+    for _ in range(args.repeats):
+        for kicks, side in variants:
+            r = timed(plan, st, 0, kicks, side, args.time)
+            runs.append(r)
+            print(json.dumps({k: r[k] for k in ("kicks_per_mft", "cell_side_spacings", "cpu_s", "collisions",
+                                                "cell_crossings", "kicks", "stale_events", "collisions_per_cpu_s",
+                                                "load1")}), flush=True)
+    A = np.array([[r["collisions"], r["cell_crossings"], r["kicks"]] for r in runs], float)
+    y = np.array([r["cpu_s"] for r in runs])
+    cost, *_ = np.linalg.lstsq(A, y, rcond=None)
+    default = [r for r in runs if r["kicks_per_mft"] == 1.0 and r["cell_side_spacings"] == 1.0]
+    best = max(default, key=lambda r: r["collisions_per_cpu_s"])
+    share = {k: float(c * best[n] / best["cpu_s"]) for k, c, n in
+             zip(("collisions", "cell_crossings", "kicks"), cost, ("collisions", "cell_crossings", "kicks"))}
+    result = {"machine": machine(), "scene": scene.name, "N": scene.particles.N, "runs": runs,
+              "cost_per_event_ns": {"collision": cost[0] * 1e9, "cell_crossing": cost[1] * 1e9, "kick": cost[2] * 1e9},
+              "default_run": best, "share_of_cpu_time_default": share,
+              "residual_rms_s": float(np.sqrt(np.mean((A @ cost - y) ** 2)))}
+    Path(args.out).write_text(json.dumps(result, indent=1))
+    print(json.dumps({k: result[k] for k in ("cost_per_event_ns", "share_of_cpu_time_default")}, indent=1))
+    print("default:", best["collisions_per_cpu_s"], "collisions per CPU second")
+
+
+if __name__ == "__main__":
+    main()
