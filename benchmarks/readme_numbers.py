@@ -169,6 +169,12 @@ def error_cost(t_n_over_tau: float, steps: float) -> dict:
     return row(f"{SIMULATOR}/error_cost.json", t_n_over_tau=t_n_over_tau, steps_per_contact=steps)
 
 
+def fits_dsmc(scene_prefix: str = "", mu=None) -> list[dict]:
+    """DSMC rows of fits/results.json (fits/make_fits.py), by scene-name prefix and mu."""
+    return [r for r in load_json("fits/results.json")["dsmc"]["rows"]
+            if r["scene"].startswith(scene_prefix) and (mu is None or r["mu"] == mu)]
+
+
 def contact_max_deviation() -> float:
     data = load_csv("benchmarks/contact/rt_vs_angle.csv")
     return max(abs(float(r["rt_soft_20"]) - float(r["rt_hard_sphere"])) for r in data)
@@ -255,6 +261,14 @@ NUMBERS = [
     Number("Benchmarks", "{}-{}x faster at equal error (CPU time); {}-{}x against DOP853 at steady-state errors "
                          "of 3e-8 and less",
            lambda: (*meanfield_speedups("curve"), *meanfield_speedups("steady", "DOP853", 3.1e-8)), ".0f"),
+    # the theory against the DSMC curves of fits/ (fits/results.json)
+    Number("Fitting, sweeps, notebooks, fits/", "fitted r_t^m within {} of the input, rms log-T discrepancy <= {}% in DSMC",
+           lambda: (max(abs(r["fitA_rtm"] - r["rtm"]) for r in fits_dsmc("paper-fig1")),
+                    max(r["rms_log_T_tr"] for r in fits_dsmc("paper-fig1"))), (".3f", pct(1))),
+    Number("Fitting, sweeps, notebooks, fits/", "late T_tr {}% below it at r_t^m = 1",
+           lambda: 1 - fits_dsmc("paper-fig2-rtm1")[0]["late_T_tr_ratio"], lambda x: f"{100 * x:.0f}"),
+    Number("Fitting, sweeps, notebooks, fits/", "the `coulomb` closure stays within {}% (rms log T_tr) of DSMC",
+           lambda: max(r["coulomb_rms_log_T_tr"] for r in fits_dsmc() if r["mu"] != "inf"), pct(1)),
     # the soft contact against the rule (benchmarks/contact/rt_vs_angle.csv)
     Number("Benchmarks", "largest deviation {} at the Coulomb kink", contact_max_deviation, ".2f"),
 ]
