@@ -541,7 +541,7 @@ def test_steady_state_of_batched_params_equals_per_element_calls(closure):
     assert ss.T_tr_eq.shape == (3, 4)
     for i in range(3):
         for j in range(4):
-            one = mf.steady_state(mf.MeanFieldParams(r_n[i, 0], rtm[j], 0.5, 0.34, xi0[i, 0]), closure)
+            one = steady(mf.MeanFieldParams(r_n[i, 0], rtm[j], 0.5, 0.34, xi0[i, 0]), closure)  # compiled once
             for name in ("R", "gamma", "T_tr_eq", "T_rot_eq", "t_c", "slow_rate", "fast_rate"):
                 # the same scalar arithmetic vmapped: equal up to round-off of batched kernels
                 np.testing.assert_allclose(getattr(ss, name)[i, j], getattr(one, name), rtol=1e-12, atol=1e-300,
