@@ -1,11 +1,12 @@
-"""The README's measured numbers, taken from the benchmark result files (checked in CI).
+"""The measured numbers of README.md and docs/physics.md, taken from the benchmark result files.
 
-    python benchmarks/readme_numbers.py            # rewrite README.md from the result files
+    python benchmarks/readme_numbers.py            # rewrite the documents from the result files
     python benchmarks/readme_numbers.py --check    # exit 1, listing every number that differs
 
 Two declarative lists say where each number comes from:
 
-``NUMBERS``: ``Number(section, template, value, fmt)``. In the README section whose heading
+``NUMBERS``: ``Number(section, template, value, fmt, doc)``. In the section of ``doc``
+(README.md unless given; a path from the repository root) whose heading
 is ``section`` (text up to the next heading of the same or a higher level), ``template`` must
 occur with each ``{}`` standing for a number (any whitespace in it matches any whitespace,
 so the README may wrap lines freely); ``value`` (a function of nothing, reading the result
@@ -39,6 +40,7 @@ from typing import Callable
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
+DOCS = ("README.md", "docs/physics.md")  # the documents whose numbers are listed here
 ENGINES = "benchmarks/engines"
 SIMULATOR = "benchmarks/simulator"
 
@@ -51,18 +53,22 @@ def load_json(path: str):
 
 @functools.lru_cache(maxsize=None)
 def md_tables(path: str) -> list[list[dict]]:
-    """Every Markdown table of ``path`` as a list of rows {column header: cell text}."""
-    tables, header, rows = [], None, []
+    """Every Markdown table of ``path`` (a header line, a |---| line, rows) as rows {header: cell}."""
+    def cells(line):
+        return [c.strip() for c in line.strip().strip("|").split("|")]
+
+    blocks, block = [], []
     for line in (ROOT / path).read_text().splitlines() + [""]:
-        cells = [c.strip() for c in line.strip().strip("|").split("|")] if line.lstrip().startswith("|") else None
-        if cells is None:
-            if header is not None:
-                tables.append(rows)
-            header, rows = None, []
-        elif header is None:
-            header = cells
-        elif not all(set(c) <= set("-: ") for c in cells):
-            rows.append(dict(zip(header, cells)))
+        if line.lstrip().startswith("|"):
+            block.append(line)
+        elif block:
+            blocks.append(block)
+            block = []
+    tables = []
+    for b in blocks:
+        if len(b) >= 2 and all(set(c) <= set("-: ") and c for c in cells(b[1])):
+            header = cells(b[0])
+            tables.append([dict(zip(header, cells(line))) for line in b[2:]])
     return tables
 
 
@@ -128,6 +134,12 @@ def dsmc_mu_inf_R_low() -> tuple[float, float]:
     return min(low), max(low)
 
 
+def dsmc_R_low(name: str) -> float:
+    """1 - R_DSMC / R_MF of one set of the engines table (MF: the paper closure's R)."""
+    (r,) = [r for r in md_tables(f"{ENGINES}/table.md")[0] if r["set"] == name]
+    return 1 - float(r["R DSMC"].split()[0]) / float(r["R paper"])
+
+
 def goal(method: str, batch: int) -> dict:
     return row(f"{ENGINES}/results/throughput_goal_methods.json", engine=method, batch=batch)
 
@@ -175,6 +187,13 @@ def fits_dsmc(scene_prefix: str = "", mu=None) -> list[dict]:
             if r["scene"].startswith(scene_prefix) and (mu is None or r["mu"] == mu)]
 
 
+def contact_averages() -> tuple[float, float]:
+    """Impact-averaged r_t of the soft contact (20 steps per contact) and of the rule."""
+    path = "benchmarks/contact/README.md"
+    return (md_cell(path, "<r_t>", ("", "soft sphere, 20 steps/contact"), table=0),
+            md_cell(path, "<r_t>", ("", "hard-sphere rule (fine quadrature)"), table=0))
+
+
 def contact_max_deviation() -> float:
     data = load_csv("benchmarks/contact/rt_vs_angle.csv")
     return max(abs(float(r["rt_soft_20"]) - float(r["rt_hard_sphere"])) for r in data)
@@ -187,6 +206,7 @@ class Number:
     template: str
     value: Callable[[], object]
     fmt: object = ".3g"
+    doc: str = "README.md"
 
 
 @dataclass(frozen=True)
@@ -269,6 +289,20 @@ NUMBERS = [
            lambda: 1 - fits_dsmc("paper-fig2-rtm1")[0]["late_T_tr_ratio"], lambda x: f"{100 * x:.0f}"),
     Number("Fitting, sweeps, notebooks, fits/", "the `coulomb` closure stays within {}% (rms log T_tr) of DSMC",
            lambda: max(r["coulomb_rms_log_T_tr"] for r in fits_dsmc() if r["mu"] != "inf"), pct(1)),
+    # docs/physics.md: the same closure and DSMC figures
+    Number("Closures", "at most {}% (T_tr) and {}% (R) with this closure, against {}% and {}% with the paper's",
+           lambda: (closure_errors("coulomb", "max abs T_tr"), closure_errors("coulomb", "max abs R"),
+                    closure_errors("paper", "max abs T_tr"), closure_errors("paper", "max abs R")),
+           lambda x: f"{100 * x:.2g}", doc="docs/physics.md"),
+    Number("DSMC", "at mu = inf T_tr is within {}% of the closed form while R sits {}-{}% below it",
+           lambda: (dsmc_mu_inf_T_err(), *dsmc_mu_inf_R_low()), (pct(2), pct(1), pct(1)), doc="docs/physics.md"),
+    Number("The 2D gamma", "T_tr within {}% of it at mu = inf", dsmc_mu_inf_T_err, pct(2), doc="docs/physics.md"),
+    Number("Beyond the mean field", "by {}% at r_t = 0.4, {}% at r_t = 0, {}% at r_t = 1",
+           lambda: tuple(dsmc_R_low(f"paper-fig1-rtm{x}") for x in ("0.4", "0", "1")), pct(1), doc="docs/physics.md"),
+    Number("Beyond the mean field", "T_tr is affected far less (at most {}%)", dsmc_mu_inf_T_err, pct(2),
+           doc="docs/physics.md"),
+    Number("Soft-sphere contact", "up to {} at the kink, and the impact-averaged r_t is {} against {} for the rule",
+           lambda: (contact_max_deviation(), *contact_averages()), (".2f", ".3f", ".3f"), doc="docs/physics.md"),
     # the soft contact against the rule (benchmarks/contact/rt_vs_angle.csv)
     Number("Benchmarks", "largest deviation {} at the Coulomb kink", contact_max_deviation, ".2f"),
 ]
@@ -281,7 +315,7 @@ _NUM = r"([-+]?\d[\d.]*(?:e[-+]?\d+)?)"
 def _section_span(text: str, title: str) -> tuple[int, int]:
     m = re.search(rf"^(#+) {re.escape(title)}\s*$", text, re.M)
     if not m:
-        raise KeyError(f"README has no section {title!r}")
+        raise KeyError(f"no section {title!r}")
     level = len(m.group(1))
     nxt = re.compile(rf"^#{{1,{level}}} ", re.M).search(text, m.end())
     return m.end(), nxt.start() if nxt else len(text)
@@ -297,10 +331,10 @@ def _format(fmt, x) -> str:
     return fmt(x) if callable(fmt) else format(x, fmt)
 
 
-def apply(text: str) -> tuple[str, list[str]]:
-    """(README with every number and table from the result files, list of differences)."""
+def apply(text: str, doc: str = "README.md") -> tuple[str, list[str]]:
+    """(``doc``'s text with every number and table from the result files, list of differences)."""
     problems = []
-    for t in TABLES:
+    for t in TABLES if doc == "README.md" else ():
         begin = f"<!-- begin {t.name}: generated by benchmarks/readme_numbers.py -->\n"
         end = f"\n<!-- end {t.name} -->"
         i, j = text.find(begin), text.find(end)
@@ -312,7 +346,7 @@ def apply(text: str) -> tuple[str, list[str]]:
         if old != new:
             problems.append(f"table {t.name}:\n  README:\n{old}\n  results:\n{new}")
             text = text[:i + len(begin)] + new + text[j:]
-    for n in NUMBERS:
+    for n in (n for n in NUMBERS if n.doc == doc):
         try:
             start, stop = _section_span(text, n.section)
         except KeyError as e:
@@ -320,15 +354,18 @@ def apply(text: str) -> tuple[str, list[str]]:
             continue
         m = re.search(_pattern(n.template), text[start:stop])
         if not m:
-            problems.append(f"[{n.section}] template not found in README: {n.template!r}")
+            problems.append(f"{doc} [{n.section}] template not found: {n.template!r}")
             continue
         values = n.value()
         values = values if isinstance(values, tuple) else (values,)
         fmts = n.fmt if isinstance(n.fmt, tuple) else (n.fmt,) * len(values)
         want = [_format(f, v) for f, v in zip(fmts, values)]
         have = list(m.groups())
+        if len(want) != len(have):
+            problems.append(f"{doc} [{n.section}] {n.template!r}: {len(have)} numbers, the value gives {len(want)}")
+            continue
         if want != have:
-            problems.append(f"[{n.section}] {n.template!r}: README {have}, results {want}")
+            problems.append(f"{doc} [{n.section}] {n.template!r}: document {have}, results {want}")
             for g in range(len(want), 0, -1):  # last first: earlier spans stay valid
                 a, b = m.span(g)
                 text = text[:start + a] + want[g - 1] + text[start + b:]
@@ -337,19 +374,21 @@ def apply(text: str) -> tuple[str, list[str]]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--check", action="store_true", help="do not write; exit 1 if README differs")
+    ap.add_argument("--check", action="store_true", help="do not write; exit 1 if a document differs")
     a = ap.parse_args(argv)
-    text = README.read_text()
-    new, problems = apply(text)
-    for p in problems:
-        print(p)
-    if a.check:
-        return 1 if problems else 0
-    unresolved = [p for p in problems if "not found" in p or "no section" in p]
-    if new != text:
-        README.write_text(new)
-        print(f"README.md: {len(problems) - len(unresolved)} numbers or tables rewritten")
-    return 1 if unresolved else 0
+    failed = False
+    for doc in DOCS:
+        path = ROOT / doc
+        text = path.read_text()
+        new, problems = apply(text, doc)
+        for p in problems:
+            print(p)
+        unresolved = [p for p in problems if "not found" in p or "no section" in p]
+        failed |= bool(problems) if a.check else bool(unresolved)
+        if not a.check and new != text:
+            path.write_text(new)
+            print(f"{doc}: {len(problems) - len(unresolved)} numbers or tables rewritten")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -23,8 +23,9 @@ def _readme_numbers():
 
 def test_readme_numbers_match_result_files():
     mod = _readme_numbers()
-    _, problems = mod.apply(mod.README.read_text())
-    assert not problems, "README disagrees with the result files (run benchmarks/readme_numbers.py):\n" + "\n".join(problems)
+    for doc in mod.DOCS:
+        _, problems = mod.apply((ROOT / doc).read_text(), doc)
+        assert not problems, f"{doc} disagrees with the result files (run benchmarks/readme_numbers.py):\n" + "\n".join(problems)
 
 
 def test_check_detects_a_changed_number():
