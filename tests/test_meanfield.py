@@ -1,7 +1,7 @@
 """Tests of roughgas.meanfield: closures, steady state, linearisation and the diffrax solve.
 
 References are independent of the code under test: closed forms re-derived here from the
-equations of PHYSICS.md (written out in this file, not imported), a Monte Carlo average of
+equations of docs/physics.md#mean-field-equations (written out in this file, not imported), a Monte Carlo average of
 the collision rule, exact solutions of special cases (Haff's law, elastic limits, smooth
 spheres), scipy-free scaling symmetries and central finite differences.
 
@@ -89,11 +89,11 @@ def run(p, ts, T0=1.0, Trot0=0.0, closure="paper"):
 # ---------------------------------------------------------------- kinetic quantities
 def test_density_pair_correlation_and_collision_frequency():
     p = params()
-    # PHYSICS.md: n = 0.433, chi = 1.954, nu(T = 1) = 3.00 at phi = 0.34 (sigma = m = 1),
-    # quoted to 3 digits, so half a unit of the last digit.
-    assert float(p.number_density) == pytest.approx(0.433, abs=5e-4)
-    assert float(mf.pair_correlation(0.34)) == pytest.approx(1.954, abs=5e-4)
-    assert float(mf.collision_frequency(p, 1.0)) == pytest.approx(3.00, abs=5e-3)
+    # docs/physics.md#collision-rates: n = 0.4329, chi = 1.9542, nu(T = 1) = 2.999 at phi = 0.34
+    # (sigma = m = 1), quoted to 4 digits, so half a unit of the last digit.
+    assert float(p.number_density) == pytest.approx(0.4329, abs=5e-5)
+    assert float(mf.pair_correlation(0.34)) == pytest.approx(1.9542, abs=5e-5)
+    assert float(mf.collision_frequency(p, 1.0)) == pytest.approx(2.999, abs=5e-4)
     # and the formulas themselves (round-off), with other units
     p2 = params(phi=0.2, diameter=2.0, mass=3.0)
     nu = 2 * (4 * 0.2 / (math.pi * 4)) * 2 * chi_vl(0.2) * math.sqrt(math.pi * 1.7 / 3)
@@ -179,7 +179,7 @@ def test_steady_state_closed_form(r_n, r_t):
     assert float(ss.R) == pytest.approx(2 * (1 + r_t) / (9 - 5 * r_t), rel=1e-13)  # q = 2/5
     if gamma > 1e-12:
         assert float(ss.gamma) == pytest.approx(gamma, rel=1e-12)
-        # the 2D gamma in the paper's printed style (PHYSICS.md)
+        # the 2D gamma in the paper's printed style (docs/physics.md#the-2d-gamma)
         g2 = (1 - r_n**2) / 4 + (1 + r_t) * (6 - r_t) / 98 - 5 * (1 + r_t) ** 3 / (98 * (9 - 5 * r_t))
         assert float(ss.gamma) == pytest.approx(g2, rel=1e-12)
         assert float(mf.two_dimensional_gamma(r_n, r_t)) == pytest.approx(g2, rel=1e-13)
@@ -212,7 +212,7 @@ def test_printed_gamma_is_not_the_steady_state_of_the_papers_equations():
     # B_3D = eta^2/q, same R): a derivation, checked to round-off.
     eta = Q * (1 + r_t) / (2 * (1 + Q))
     assert printed == pytest.approx((1 - r_n**2) / 4 + eta * (1 - eta) - eta**2 / Q * float(ss.R), rel=1e-13)
-    # PHYSICS.md / README: 1.71 and 1.43 (three digits quoted: half a unit of the last)
+    # docs/physics.md#the-2d-gamma / README: 1.71 and 1.43 (three digits quoted: half a unit of the last)
     assert printed / float(ss.gamma) == pytest.approx(1.71, abs=5e-3)
     assert (printed / float(ss.gamma)) ** (2 / 3) == pytest.approx(1.43, abs=5e-3)
     # The printed gamma's "steady state" does not make dT_tr/dt vanish; the 2D one does.
@@ -527,6 +527,46 @@ def test_vmap_over_1000_parameter_sets_equals_loop():
     ref = np.array([float(steady(jax.tree_util.tree_map(lambda x: x[i] if jnp.ndim(x) else x, batch)).T_tr_eq)
                     for i in range(0, n, 4)])
     np.testing.assert_allclose(np.asarray(ss.T_tr_eq)[::4], ref, rtol=1e-13)
+
+
+@pytest.mark.parametrize("closure", ["constant", "paper", "coulomb"])
+def test_steady_state_of_batched_params_equals_per_element_calls(closure):
+    # Leaves with different leading shapes broadcast as numpy does: r_n (3, 1) against
+    # r_t^m (4,) gives a (3, 4) grid; xi0 = 0 in one row exercises the free-cooling zeros.
+    r_n = np.array([[0.5], [0.95], [0.8]])
+    rtm = np.array([-1.0, 0.0, 0.4, 1.0])
+    xi0 = np.array([[1.0], [0.0], [2.0]])
+    batch = mf.MeanFieldParams(r_n, rtm, 0.5, 0.34, xi0)
+    ss = mf.steady_state(batch, closure)
+    assert ss.T_tr_eq.shape == (3, 4)
+    for i in range(3):
+        for j in range(4):
+            one = steady(mf.MeanFieldParams(r_n[i, 0], rtm[j], 0.5, 0.34, xi0[i, 0]), closure)  # compiled once
+            for name in ("R", "gamma", "T_tr_eq", "T_rot_eq", "t_c", "slow_rate", "fast_rate"):
+                # the same scalar arithmetic vmapped: equal up to round-off of batched kernels
+                np.testing.assert_allclose(getattr(ss, name)[i, j], getattr(one, name), rtol=1e-12, atol=1e-300,
+                                           err_msg=f"{name} at ({i}, {j})")
+    if closure == "constant":
+        # and against the closed form written out in this file (mu plays no role)
+        for j in range(4):
+            T_eq, R, _ = T_eq_closed_form(0.5, rtm[j], 0.34, 1.0)
+            np.testing.assert_allclose(float(ss.T_tr_eq[0, j]), T_eq, rtol=1e-12)
+
+
+def test_repr_shows_values():
+    p = params(r_n=0.95, rtm=0.4, mu=0.5)
+    text = repr(p)
+    assert "weak_f64" not in text and "normal_restitution=0.95" in text and "friction=0.5" in text
+    ss = steady(p)
+    text = repr(ss)
+    assert "weak_f64" not in text and "f64[" not in text
+    assert f"T_tr_eq={float(ss.T_tr_eq)!r}" in text  # the shortest round-trip repr
+    batched = repr(mf.MeanFieldParams(np.array([0.9, 0.95]), 0.4))
+    assert "normal_restitution=[0.9 , 0.95]" in batched or "normal_restitution=[0.9, 0.95]" in batched
+    # inside jit the fields are tracers: the repr must still work (equinox's form)
+    seen = []
+    jax.jit(lambda q: seen.append(repr(q)) or q.normal_restitution)(p)
+    assert "normal_restitution=" in seen[0]
 
 
 # ---------------------------------------------------------------- compilation
