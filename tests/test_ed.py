@@ -204,12 +204,15 @@ def test_dilute_driven_gas_agrees_with_dsmc(mu):
     """At phi = 0.05 molecular chaos holds and the ED gas is the Enskog-Boltzmann gas DSMC
     simulates: steady T_tr within 1% and R within 1.5% of DSMC (r_n = 0.95, r_t^m = 0.4).
     The run starts from equilibrium at T = 1 and relaxes with t_c ~ 5.6: the steady window is the
-    last 60% of 250 time units; blocking errors are printed (CI size: ~0.3% in T_tr, ~0.6% in R
-    for each engine)."""
+    last 60% of 250 time units; blocking errors are printed (CI size: ~0.4% in T_tr, ~0.5% in R
+    for each engine). DSMC runs with kick_sawtooth 0.02 (kicks of 2% of T_tr): the ED pair kicks
+    at Poisson times are white noise resolved within a mean free time, and at mu = 0.5 DSMC's
+    default saw-tooth of 10% moved R by 1.3% (same seed, 0.3398 +- 0.0010 against
+    0.3355 +- 0.0025 at 0.02; benchmarks/ed/README.md)."""
     N = 4000 if not FULL else 11025
     duration = 250.0 if not FULL else 600.0
     r_ed = ed.run(_dilute(N, duration, 0.4, mu, 1))
-    r_ds = dsmc.run(_dilute(N, duration, 0.4, mu, 2))
+    r_ds = dsmc.run(_dilute(N, duration, 0.4, mu, 2), kick_sawtooth=0.02)
     s_ed = measured_steady_state(r_ed, 0.6)
     s_ds = measured_steady_state(r_ds, 0.6)
     print(json.dumps({k: (s_ed[k], s_ed[k + "_err"], s_ds[k], s_ds[k + "_err"]) for k in ("T_tr", "R")}))

@@ -8,9 +8,9 @@ jobs, so CPU time is the fair measure; wall time is recorded too) and the load a
 
 Where the time goes: the variants change the number of kicks (ed_kicks 0.25, 1, 4 per disc per
 mean free time) and of cell crossings (cell side 1.0 and 1.6 mean spacings) at a fixed number of
-collisions; a least-squares fit of CPU time = c_coll C + c_cross X + c_kick K over the variants
-gives the cost of each kind of event (each including its predictions and heap updates; stale
-events are charged to the collisions that cause them).
+collisions. Collisions and kicks each re-predict two discs over their 3 x 3 cells with a heap
+update, a stale event one, a crossing searches 3 cells: a least-squares fit of the variants'
+median CPU times to c_full (2 C + 2 K + S) + c_cross X splits the time.
 
     PYTHONPATH=src python benchmarks/ed/speed.py [--time 10] [--out benchmarks/ed/speed.json]
 """
@@ -86,20 +86,30 @@ def main():
             print(json.dumps({k: r[k] for k in ("kicks_per_mft", "cell_side_spacings", "cpu_s", "collisions",
                                                 "cell_crossings", "kicks", "stale_events", "collisions_per_cpu_s",
                                                 "load1")}), flush=True)
-    A = np.array([[r["collisions"], r["cell_crossings"], r["kicks"]] for r in runs], float)
-    y = np.array([r["cpu_s"] for r in runs])
+    # Each collision and each kick re-predicts two discs over their 3 x 3 cells (a full prediction
+    # with its heap update), each stale event one; a cell crossing searches the 3 new cells.
+    # The variants' median CPU times fit cpu = c_full F + c_cross X (F = 2 C + 2 K + S).
+    groups = {}
+    for r in runs:
+        groups.setdefault((r["kicks_per_mft"], r["cell_side_spacings"]), []).append(r)
+    med = [(g[0], float(np.median([x["cpu_s"] for x in g]))) for g in groups.values()]
+    A = np.array([[2 * r["collisions"] + 2 * r["kicks"] + r["stale_events"], r["cell_crossings"]] for r, _ in med], float)
+    y = np.array([c for _, c in med])
     cost, *_ = np.linalg.lstsq(A, y, rcond=None)
     default = [r for r in runs if r["kicks_per_mft"] == 1.0 and r["cell_side_spacings"] == 1.0]
-    best = max(default, key=lambda r: r["collisions_per_cpu_s"])
-    share = {k: float(c * best[n] / best["cpu_s"]) for k, c, n in
-             zip(("collisions", "cell_crossings", "kicks"), cost, ("collisions", "cell_crossings", "kicks"))}
+    best = min(default, key=lambda r: r["cpu_s"])
+    cpu = best["cpu_s"]
+    share = {"collisions (2 full predictions each)": float(2 * cost[0] * best["collisions"] / cpu),
+             "kicks (2 full predictions each, RNG)": float(2 * cost[0] * best["kicks"] / cpu),
+             "stale events (1 full prediction)": float(cost[0] * best["stale_events"] / cpu),
+             "cell crossings (3-cell search)": float(cost[1] * best["cell_crossings"] / cpu)}
     result = {"machine": machine(), "scene": scene.name, "N": scene.particles.N, "runs": runs,
-              "cost_per_event_ns": {"collision": cost[0] * 1e9, "cell_crossing": cost[1] * 1e9, "kick": cost[2] * 1e9},
+              "cost_per_event_ns": {"full_prediction": cost[0] * 1e9, "cell_crossing": cost[1] * 1e9},
               "default_run": best, "share_of_cpu_time_default": share,
-              "residual_rms_s": float(np.sqrt(np.mean((A @ cost - y) ** 2)))}
+              "fit_residual_rms_s": float(np.sqrt(np.mean((A @ cost - y) ** 2)))}
     Path(args.out).write_text(json.dumps(result, indent=1))
     print(json.dumps({k: result[k] for k in ("cost_per_event_ns", "share_of_cpu_time_default")}, indent=1))
-    print("default:", best["collisions_per_cpu_s"], "collisions per CPU second")
+    print("default:", best["collisions_per_cpu_s"], "collisions per CPU second at load", best["load1"])
 
 
 if __name__ == "__main__":

@@ -4,7 +4,8 @@ r"""Event-driven (ED) hard discs: the paper's own method, the reference of the o
 discs of a scene exactly: straight flights between instantaneous binary collisions at the exact
 contact times, each collision by the rule of ``roughgas.collision`` (r_n, r_t^m, mu, q, spins).
 The compiled event loop (cells, calendar, kicks, samples) is ``roughgas.ed_kernel``; this module
-holds the host side: scenes, protocol, numerics, state, checkpoints.
+holds the host side: scenes, protocol, numerics, state, checkpoints. The method is described in
+docs/physics.md#event-driven-hard-discs.
 
 Protocol (the paper's, as in ``roughgas.simulate``): the lattice start of ``simulate.lattice``,
 Gaussian velocities and spins of ``simulate._initial_velocities`` (the soft-sphere engine's
@@ -20,8 +21,8 @@ info["ignored_numerics"] when set):
 - ``ed_tc``: the TC model's time t_c against inelastic collapse (Luding & McNamara 1998), in
   mean free times at T_ref (the larger of initial_temperature and the MF steady T_tr^eq,
   ``roughgas.simulate``'s reference): a collision in which either disc collided less than t_c
-  before is elastic in the normal direction. Default ``DEFAULT_TC`` = 1e-5 (measured not to move
-  the steady state at phi = 0.34: benchmarks/ed/).
+  before is elastic in the normal direction. Default ``DEFAULT_TC`` = 1e-5 (benchmarks/ed/README.md
+  measures the steady state at phi = 0.34 with and without the guard).
 - ``ed_kicks``: driving kicks per disc per mean free time at T_ref (default ``DEFAULT_KICKS``).
   Kicks come in momentum-conserving pairs at Poisson times (``roughgas.ed_kernel``), the pair
   rate Lambda = ed_kicks N / (2 t_mf) and the kick's standard deviation per component

@@ -6,7 +6,10 @@ import sys
 
 HELP = """List the scenes shipped with roughgas (one line each: N, area fraction phi, r_n, r_t^m, mu,
 xi0, duration), or print one as TOML (`roughgas scenes NAME > my.toml`) to edit and run with
-`roughgas simulate my.toml --out DIR`."""
+`roughgas simulate my.toml --out DIR [--engine soft|dsmc|ed]`. [numerics] keys: contact_time,
+steps_per_contact, skin, neighbor_capacity, stepping (soft), chunk_time, checkpoint_interval,
+dtype (all), ed_tc (TC-model time in mean free times) and ed_kicks (kicks per disc per mean free
+time) for the event-driven engine."""
 
 
 def register(sub) -> None:
