@@ -49,7 +49,7 @@ from numba import njit
 
 from ._rng import _GOLDEN, _M1, _M2  # the package's SplitMix64 constants
 
-__all__ = ["advance", "standard_normals", "collide_pair", "ZIGGURAT_R"]
+__all__ = ["advance", "standard_normals", "collide_pair", "_ZIG_R"]
 
 _MASK32 = np.uint64(0xFFFFFFFF)
 _MASK52 = np.uint64((1 << 52) - 1)
@@ -91,11 +91,13 @@ def _ziggurat_tables(bits: int, layers: int = 256, r: float = 3.6541528853610088
     return k, w, f, r
 
 
-_ZIG_K, _ZIG_W, _ZIG_F, ZIGGURAT_R = _ziggurat_tables(52)  # one normal from a 64-bit word
+_ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R = _ziggurat_tables(52)  # one normal from a 64-bit word
 _ZIG_K23, _ZIG_W23, _, _ = _ziggurat_tables(23)  # two from a word, 32 bits each (kicks)
 #: the ziggurat tables as the kernels take them (separate arguments: a tuple of arrays costs
 #: reference counting in every inlined call, 20x the cost of a normal)
-_ZIG = (_ZIG_K, _ZIG_W, _ZIG_K23, _ZIG_W23, _ZIG_F, ZIGGURAT_R)
+_ZIG = (_ZIG_K, _ZIG_W, _ZIG_K23, _ZIG_W23, _ZIG_F, _ZIG_R)
+#: the ziggurat's tail start r (a normal beyond it comes from the exact tail sampler)
+ZIGGURAT_R = _ZIG_R
 
 
 @njit(inline="always")
@@ -212,7 +214,7 @@ def standard_normals(n: int, seed: int = 0, counter: int = 0, pairs: bool = True
     if pairs:
         end = _fill_normal_pairs(out, np.uint64(seed), np.uint64(counter), *_ZIG)
     else:
-        end = _fill_normals(out, np.uint64(seed), np.uint64(counter), _ZIG_K, _ZIG_W, _ZIG_F, ZIGGURAT_R)
+        end = _fill_normals(out, np.uint64(seed), np.uint64(counter), _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
     return out, int(end)
 
 

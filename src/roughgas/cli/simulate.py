@@ -30,7 +30,7 @@ def register(sub) -> None:
                         "near contacts, same trajectory) or uniform (every disc every step)")
     p.add_argument("--engine", default="soft", metavar="NAME",
                    help="simulation engine (roughgas.engines): soft = soft-sphere DEM (default), "
-                        "dsmc = direct simulation Monte Carlo")
+                        "dsmc = direct simulation Monte Carlo, ed = event-driven hard discs")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: on when stderr is a terminal)")
     p.add_argument("--resume", action="store_true",
