@@ -7,7 +7,11 @@ samples; ``compare REF.npz`` reruns them and reports, per array, whether it is i
 comparison after it, on the same machine and the same jax/numba versions.
 
     PYTHONPATH=OLD/src python benchmarks/engines/bitwise.py record ref.npz
-    PYTHONPATH=NEW/src python benchmarks/engines/bitwise.py compare ref.npz
+    PYTHONPATH=NEW/src python benchmarks/engines/bitwise.py compare ref.npz [result.json]
+
+Recorded for the engine contract (issue 11): results/bitwise_reference_a44ed35.npz from the
+code at a44ed35 (before roughgas.engines), results/bitwise.json the comparison of the code
+after it (41 of 41 arrays identical).
 """
 
 from __future__ import annotations
@@ -78,7 +82,7 @@ def arrays() -> dict:
 
 
 def main(argv) -> int:
-    mode, path = argv
+    mode, path = argv[:2]
     got = arrays()
     if mode == "record":
         np.savez(path, **got)
@@ -94,7 +98,15 @@ def main(argv) -> int:
         else:
             report[k] = float(np.max(np.abs(ref[k].astype(float) - got[k].astype(float)))) if ref[k].size else 0.0
     bad = {k: v for k, v in report.items() if v != 0.0}
-    print(json.dumps({"arrays": len(report), "identical": len(report) - len(bad), "differ": bad}, indent=1))
+    summary = {"arrays": len(report), "identical": len(report) - len(bad), "differ": bad}
+    print(json.dumps(summary, indent=1))
+    if len(argv) > 2:
+        import subprocess
+
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+        summary.update(reference=path, commit=commit, cases=sorted(cases()), max_abs_difference=report)
+        with open(argv[2], "w") as fh:
+            json.dump(summary, fh, indent=1)
     return 1 if bad else 0
 
 
