@@ -1,7 +1,7 @@
 """The fit stage of fits/make_fits.py: fit every run in fits/runs/, write results.json, figures
 and README.md. Run through `python fits/make_fits.py --stage fit`.
 
-Per run (engine soft or dsmc, one packaged paper scene each):
+Per run (engine soft, dsmc or ed, one packaged paper scene each):
   * MF discrepancy at the true parameters: the MF curve (paper closure, meanfield.solve, driving
     m xi0^2 (1 - 1/N)) from the run's first sample; rms of log T_MF - log T_sim over t > 0
     (T_tr and T_rot), and the late-half ratios T_tr sim/MF and R sim/MF.
@@ -226,7 +226,8 @@ def report(runs_dir, out_dir, engines, log=print):
 
 def readme(results):
     parts = [HEADER]
-    for engine, label in (("soft", "Soft-sphere simulator (roughgas.simulate)"), ("dsmc", "DSMC (roughgas.dsmc)")):
+    for engine, label in (("soft", "Soft-sphere simulator (roughgas.simulate)"), ("dsmc", "DSMC (roughgas.dsmc)"),
+                          ("ed", "Event-driven hard discs (roughgas.ed)")):
         if engine not in results:
             continue
         rows, joint = results[engine]["rows"], results[engine]["joint"]

@@ -11,7 +11,8 @@ soft-sphere simulator (roughgas.simulate) runs Fig. 1 at --N1 particles (default
 paper's N) and Figs. 2-3 at --N particles (default 2000: the 2-core machine's budget); the
 DSMC engine (roughgas.dsmc: the homogeneous, molecularly chaotic gas the MF theory assumes)
 runs every scene at --N-dsmc (default 11025) as a reference that separates the closure's errors
-from those of spatial correlations.
+from those of spatial correlations; the event-driven engine (roughgas.ed: the hard-disc gas itself,
+the paper's method; --engines ed) runs every scene at the same N.
 Run directories: fits/runs/<engine>/<scene>/ (temperatures.csv, meta.json, temperatures.png,
 as `roughgas simulate` writes them; `roughgas fit fits/runs/soft/<scene>` refits one).
 """
@@ -39,7 +40,7 @@ def scene_for(name, engine, N1, N, N_dsmc=11025):
     from roughgas.scenes import load_scene
 
     scene = load_scene(name)
-    if engine == "dsmc":
+    if engine in ("dsmc", "ed"):
         n = N_dsmc
     else:
         n = N1 if name.startswith("paper-fig1-") else N
@@ -57,7 +58,7 @@ def simulate(engines, N1, N, log=print, runs=RUNS, only=None, duration=None, N_d
     from roughgas.output import write_run
 
     for engine in engines:
-        module = importlib.import_module({"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc"}[engine])
+        module = importlib.import_module({"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc", "ed": "roughgas.ed"}[engine])
         done = {}
         names = paper_scenes() if only is None else [n for n in only if n in paper_scenes()]
         # Fig. 1 first: it is the set the paper's main claim rests on.
@@ -89,7 +90,7 @@ def simulate(engines, N1, N, log=print, runs=RUNS, only=None, duration=None, N_d
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--stage", choices=["all", "simulate", "fit"], default="all")
-    p.add_argument("--engines", default="soft,dsmc", help="comma-separated: soft,dsmc (default both)")
+    p.add_argument("--engines", default="soft,dsmc", help="comma-separated: soft,dsmc,ed (default soft,dsmc)")
     p.add_argument("--N1", type=int, default=11025, help="N for the soft-sphere Fig. 1 runs (default 11025)")
     p.add_argument("--N-dsmc", type=int, default=11025, help="N for every DSMC run (default 11025)")
     p.add_argument("--N", type=int, default=2000, help="N for the soft-sphere Figs. 2-3 runs (default 2000)")

@@ -22,8 +22,9 @@
 #
 # all at phi = 0.34. Here T^eq and t_c are those of the MF theory with the paper closure (the
 # 2D-consistent gamma, see 01_theory), and the MF curves start from each simulation's first
-# sample. Simulations: the run directories in fits/runs/soft/ (made by `python fits/make_fits.py`,
-# N stated in each legend) when present; otherwise fresh runs at a reduced size with
+# sample. Simulations: the run directories in fits/runs/ed/ (event-driven hard discs, the paper's
+# method; made by `python fits/make_fits.py --engines ed`) or else fits/runs/soft/ (soft spheres),
+# N and engine stated in each legend, when present; otherwise fresh runs at a reduced size with
 # `ROUGHGAS_ENGINE` (default dsmc) and N = 11025 x `ROUGHGAS_NOTEBOOK_SCALE` (at least 300).
 
 # %%
@@ -55,7 +56,7 @@ if REPO is None:
 OUT = Path(os.environ.get("ROUGHGAS_NOTEBOOK_OUT", REPO / "notebooks" / "out"))  # figures
 OUT.mkdir(parents=True, exist_ok=True)
 ROOT = Path(os.environ.get("ROUGHGAS_FITS_DIR", REPO / "fits"))
-RUNS = ROOT / "runs" / "soft"
+RUN_ENGINES = ("ed", "soft")  # the first with a run directory for a scene is plotted
 ENGINE = os.environ.get("ROUGHGAS_ENGINE", "dsmc")
 N_FRESH = max(300, int(11025 * SCALE))
 DURATION = 20.0 if SCALE >= 1 else max(4.0, 20.0 * SCALE)
@@ -71,14 +72,15 @@ if SCALE < 1:  # CI: a few curves per figure
 
 # %%
 def simulation(name):
-    """(t, T_tr, T_rot, scene, label) from fits/runs/soft/<name> or a fresh reduced run."""
-    d = RUNS / name
-    if (d / "temperatures.csv").is_file():
-        run, scene = load_run(d)
-        return run.t, run.T_tr, run.T_rot, scene, f"soft, N = {scene.particles.N}"
+    """(t, T_tr, T_rot, scene, label) from fits/runs/{ed,soft}/<name> or a fresh reduced run."""
+    for engine in RUN_ENGINES:
+        d = ROOT / "runs" / engine / name
+        if (d / "temperatures.csv").is_file():
+            run, scene = load_run(d)
+            return run.t, run.T_tr, run.T_rot, scene, f"{engine}, N = {scene.particles.N}"
     import importlib
 
-    module = importlib.import_module({"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc"}[ENGINE])
+    module = importlib.import_module({"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc", "ed": "roughgas.ed"}[ENGINE])
     scene = load_scene(name).replace(**{"particles.N": N_FRESH, "protocol.duration": DURATION,
                                         "protocol.equilibration_time": min(5.0, DURATION / 2),
                                         "protocol.sample_interval": DURATION / 40})
@@ -152,7 +154,8 @@ fig3cd = figure("fig3cd", FIGURES["fig3cd"], "Fig. 3c-d (mu = 0.5, r_t^m = 0.4)"
 
 # %% [markdown]
 # For mu = inf (Fig. 1) the MF theory describes the simulations to within 10% in the late
-# (steady) half of every run (the soft-sphere gas sits a few per cent above it: collective flow);
+# (steady) half of every run (the hard-disc and soft-sphere gases sit a few per cent above it:
+# collective flow, see benchmarks/ed/README.md);
 # at finite mu the paper closure can be off by much more (Fig. 3a-b at mu = 0.1). The per-cent
 # level differences are the subject of fits/README.md.
 
