@@ -187,6 +187,18 @@ def fits_dsmc(scene_prefix: str = "", mu=None) -> list[dict]:
             if r["scene"].startswith(scene_prefix) and (mu is None or r["mu"] == mu)]
 
 
+def ed_collective(field: str) -> tuple[float, float]:
+    """min, max over N of ED's ``field`` / DSMC - 1 (benchmarks/ed/collective.json)."""
+    vals = [r[field] - 1 for r in load_json("benchmarks/ed/collective.json")["ed"]]
+    return min(vals), max(vals)
+
+
+def ed_enskog(phi: float) -> dict:
+    """The N = 11025 row of benchmarks/ed/enskog.json at area fraction ``phi``."""
+    (r,) = [r for r in load_json("benchmarks/ed/enskog.json") if r["phi"] == phi and r["N"] == 11025]
+    return r
+
+
 def contact_averages() -> tuple[float, float]:
     """Impact-averaged r_t of the soft contact (20 steps per contact) and of the rule."""
     path = "benchmarks/contact/README.md"
@@ -303,6 +315,17 @@ NUMBERS = [
            doc="docs/physics.md"),
     Number("Soft-sphere contact", "up to {} at the kink, and the impact-averaged r_t is {} against {} for the rule",
            lambda: (contact_max_deviation(), *contact_averages()), (".2f", ".3f", ".3f"), doc="docs/physics.md"),
+    Number("Beyond the mean field", "the global T_tr is {}-{}% higher at N = 2000 to 40000, the temperature relative "
+                                    "to the local mean flow within {}-{}% of DSMC, and R {}-{}% lower",
+           lambda: (*ed_collective("global_over_dsmc"), *sorted(-x for x in ed_collective("local_over_dsmc")),
+                    *sorted(-x for x in ed_collective("R_over_dsmc"))), pct(1), doc="docs/physics.md"),
+    # the event-driven engine (benchmarks/ed/*.json)
+    Number("Event-driven hard discs", "Verlet-Levesque chi within {} +- {}% at phi = 0.34",
+           lambda: (1 - ed_enskog(0.34)["ratio"], ed_enskog(0.34)["count_error"]), pct(2), doc="docs/physics.md"),
+    Number("Event-driven hard discs", "within {} +- {}% at phi = 0.34 (chi = 1.954: the measured contact value is "
+                                      "0.2% lower) and {} +- {}% at phi = 0.05",
+           lambda: (1 - ed_enskog(0.34)["ratio"], ed_enskog(0.34)["count_error"],
+                    ed_enskog(0.05)["ratio"] - 1, ed_enskog(0.05)["count_error"]), pct(2)),
     # the soft contact against the rule (benchmarks/contact/rt_vs_angle.csv)
     Number("Benchmarks", "largest deviation {} at the Coulomb kink", contact_max_deviation, ".2f"),
 ]

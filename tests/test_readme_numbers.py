@@ -39,6 +39,12 @@ def test_check_detects_a_changed_number():
     assert fixed == text  # rewriting restores the measured value
 
 
+# a brief outside the repository, and this machine's paths (spelled in pieces so that this
+# file does not contain them itself: `git grep` for them stays empty)
+FORBIDDEN = ("PHY" "SICS.md", "../sha" "red")
+ABSOLUTE = r"(?<![\w.~])/" + "wo" + "rk/"
+
+
 def _docs_files():
     for top in ("README.md", "src", "tests", "notebooks", "fits", "benchmarks", "docs"):
         p = ROOT / top
@@ -48,16 +54,14 @@ def _docs_files():
 
 def test_documentation_cites_docs_physics_with_existing_anchors():
     # no citation of a file outside the repository, no absolute path of one machine, and every
-    # docs/physics.md#anchor names a heading of docs/physics.md (GitHub's slug rule)
+    # anchor cited into docs/physics.md names one of its headings (GitHub's slug rule)
     physics = (ROOT / "docs" / "physics.md").read_text()
     anchors = {re.sub(r"[^a-z0-9 -]", "", h.lower()).replace(" ", "-") for h in re.findall(r"^#+ (.+)$", physics, re.M)}
-    me = Path(__file__).resolve()
     for f in _docs_files():
-        if f.resolve() == me:
-            continue
         text = f.read_text(errors="replace")
-        assert "PHYSICS" + ".md" not in text, f
-        assert not re.search(r"(?<![\w.~])/work/|\.\./shared", text), f
+        for name in FORBIDDEN:
+            assert name not in text, (f, name)
+        assert not re.search(ABSOLUTE, text), f
         for a in re.findall(r"physics\.md#([a-z0-9-]+)", text):
             assert a in anchors, (f, a)
     for a in re.findall(r"\]\(#([a-z0-9-]+)\)", physics):
