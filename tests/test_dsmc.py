@@ -118,22 +118,22 @@ def test_one_compilation_for_all_chunks(elastic_runs):
 
 def test_momentum_conserved_by_collisions_and_driving():
     sc = load_scene("demo").replace(**{"particles.N": 301})
-    state = dsmc._initial_state(sc)
-    consts = dsmc._consts(sc, equilibrate=False)
-    n_cand = dsmc._n_candidates(state.v.shape[0], 0.5)
+    state = dsmc.initial_state(sc)
+    consts = dsmc.constants(sc, equilibrate=False)
+    n_cand = dsmc.n_candidates(state.v.shape[0], 0.5)
     one = lambda t: jax.tree_util.tree_map(lambda a: a[None], t)  # noqa: E731  (the step takes a batch)
     first = lambda t: jax.tree_util.tree_map(lambda a: a[0], t)  # noqa: E731
 
     def steps_then_kick(i, c):
         s, vmax2 = c
-        s, vmax2, _ = dsmc._collide_step(one(s), one(consts), vmax2[None], jnp.full(1, 1e9), n_cand)
+        s, vmax2, _ = dsmc.collide_step(one(s), one(consts), vmax2[None], jnp.full(1, 1e9), n_cand)
         s, vmax2 = first(s), vmax2[0]
         # the tracked majorant stays a bound on every speed (exact NTC acceptance)
-        vmax2 = jnp.where(dsmc._speed2_bound(s.v) <= vmax2, vmax2, jnp.nan)
-        s = jax.lax.cond(i % 5 == 4, lambda s: dsmc._kick(s, consts, 0.01), lambda s: s, s)
-        return s, jnp.where(i % 5 == 4, dsmc._speed2_bound(s.v), vmax2)
+        vmax2 = jnp.where(dsmc.speed2_bound(s.v) <= vmax2, vmax2, jnp.nan)
+        s = jax.lax.cond(i % 5 == 4, lambda s: dsmc.kick(s, consts, 0.01), lambda s: s, s)
+        return s, jnp.where(i % 5 == 4, dsmc.speed2_bound(s.v), vmax2)
 
-    run = jax.jit(lambda s: jax.lax.fori_loop(0, 100, steps_then_kick, (s, dsmc._speed2_bound(s.v))))
+    run = jax.jit(lambda s: jax.lax.fori_loop(0, 100, steps_then_kick, (s, dsmc.speed2_bound(s.v))))
     out, vmax2 = run(state)
     p0 = np.sum(np.asarray(state.v), axis=0)
     p1 = np.sum(np.asarray(out.v), axis=0)
@@ -250,18 +250,14 @@ def test_batch_equals_single_runs(small_run):
 def test_resume_continues_the_identical_trajectory(small_run, method, tmp_path, monkeypatch):
     reference = small_run if method == "sequential" else dsmc.run(_small(), method=method)
     saved = []
-    original = dsmc._save_checkpoint
 
-    def crash_after_third(path, payload):
-        original(path, payload)
-        saved.append(1)
+    def crash_after_third(path, chunks_done):
+        saved.append(chunks_done)
         if len(saved) == 3:
             raise KeyboardInterrupt("simulated crash")
 
-    monkeypatch.setattr(dsmc, "_save_checkpoint", crash_after_third)
     with pytest.raises(KeyboardInterrupt):
-        dsmc.run(_small(), checkpoint_dir=tmp_path, method=method)
-    monkeypatch.setattr(dsmc, "_save_checkpoint", original)
+        dsmc.run(_small(), checkpoint_dir=tmp_path, method=method, on_checkpoint=crash_after_third)
     other = "ntc" if method == "sequential" else "sequential"
     with pytest.raises(ParameterError, match="method"):  # a checkpoint continues only its own method
         dsmc.run(_small(), checkpoint_dir=tmp_path, resume=True, method=other)
@@ -286,12 +282,17 @@ def test_bad_input_raises_parameter_error():
         dsmc.run_batch([])
 
 
-def test_cli_engine_table_points_here():
-    # `roughgas simulate --engine dsmc` calls roughgas.dsmc.run with the engine signature
-    # (the CLI itself is tested in tests/test_cli_simulate.py)
-    from roughgas.cli.simulate import engine_run
+def test_registry_gives_the_dsmc_engine_with_its_knobs():
+    # `roughgas simulate --engine dsmc` and sweep.simulate_batch(engine="dsmc") take the engine
+    # from the registry (the CLI itself is tested in tests/test_cli_simulate.py)
+    from roughgas.engines import DSMC, get_engine
 
-    assert engine_run("dsmc") is dsmc.run
+    e = get_engine("dsmc", method="ntc")
+    assert isinstance(e, DSMC)
+    assert e.fingerprint() == {"engine": "dsmc", "dt_factor": dsmc.DEFAULT_DT_FACTOR,
+                               "kick_sawtooth": dsmc.KICK_SAWTOOTH, "method": "ntc"}
+    with pytest.raises(ParameterError, match="dt_factor"):
+        get_engine("dsmc", method="ntc", dt_factor=2.0)
 
 
 @pytest.mark.physics

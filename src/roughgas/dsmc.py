@@ -96,11 +96,7 @@ of freedom, T_tr = m <|v - V_cm|^2> / 2, T_rot = I <w^2>, I = q m (sigma/2)^2.
 
 from __future__ import annotations
 
-import io as _io
 import math
-import sys
-import time
-from pathlib import Path
 from typing import NamedTuple, Sequence
 
 import jax
@@ -108,13 +104,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._rng import _GOLDEN, mix64
-from ._validate import ParameterError, check_range
+from ._validate import ParameterError
 from .collision import CollisionRule, collide
 from .meanfield import pair_correlation
 from .output import RunResult
 from .scenes import Numerics
 
-__all__ = ["run", "run_batch", "DSMCState", "trace_count", "CHECKPOINT_NAME", "DEFAULT_DT_FACTOR", "METHODS"]
+__all__ = ["run", "run_batch", "DSMCState", "Constants", "trace_count", "DEFAULT_DT_FACTOR", "KICK_SAWTOOTH", "METHODS",
+           # the kernel's pieces (the engine roughgas.engines.DSMC and the tests use them)
+           "initial_state", "constants", "n_candidates", "collide_step", "kick", "speed2_bound", "numpy_state",
+           "sequential_constants", "advance_sequential"]
 
 #: fraction of the M / 2 A-B pairs drawn as NTC candidates per step (see the module docstring).
 DEFAULT_DT_FACTOR = 0.05
@@ -124,9 +123,6 @@ KICK_SAWTOOTH = 0.1
 
 #: the two implementations: "sequential" (default, roughgas.dsmc_sequential) and "ntc" (this module's JAX engine).
 METHODS = ("sequential", "ntc")
-
-#: file name of the checkpoint written into ``checkpoint_dir``.
-CHECKPOINT_NAME = "dsmc_checkpoint.npz"
 
 _KICK_STREAM = np.uint64(0x3C6EF372FE94F82B)
 _DEFAULT_NUMERICS = Numerics()
@@ -202,7 +198,7 @@ class DSMCState(NamedTuple):
     ghost: jnp.ndarray | None = None
 
 
-class _Consts(NamedTuple):
+class Constants(NamedTuple):
     rule: CollisionRule
     xi0: jnp.ndarray
     rate: jnp.ndarray  # c = 2 n sigma chi [1 / length]: a tested pair collides with P = c |g| dt / f
@@ -221,7 +217,7 @@ def trace_count() -> int:
     return _TRACES["advance"]
 
 
-def _n_candidates(M: int, dt_factor: float) -> int:
+def n_candidates(M: int, dt_factor: float) -> int:
     """Candidate pairs per collision step: a fraction ``dt_factor`` of the M / 2 A-B pairs."""
     half = M // 2
     return max(1, min(half, int(round(dt_factor * half))))
@@ -232,12 +228,12 @@ def _n_real(state: DSMCState) -> int:
     return state.v.shape[-2] - (0 if state.ghost is None else 1)
 
 
-def _speed2_bound(v):
+def speed2_bound(v):
     """max_i |v_i|^2 (float64) [velocity^2]: G = 2 sqrt(bound) majorises every |v_i - v_j|."""
     return jnp.max(jnp.sum(v.astype(jnp.float64) ** 2, axis=-1))
 
 
-def _collide_candidates(consts: _Consts, va, vb, wa, wb, U, g_eff, real):
+def _collide_candidates(consts: Constants, va, vb, wa, wb, U, g_eff, real):
     """The NTC test and the collision of one scene's candidate pairs (arrays (n_c, 2) and (n_c,)).
 
     A pair with |g| = |va - vb| collides iff x = U g_eff < |g| (and ``real``: no ghost); then
@@ -263,7 +259,7 @@ def _collide_candidates(consts: _Consts, va, vb, wa, wb, U, g_eff, real):
             jnp.where(accept, wb2, wb), accept)
 
 
-def _collide_step(state: DSMCState, consts: _Consts, vmax2, remaining, n_cand: int):
+def collide_step(state: DSMCState, consts: Constants, vmax2, remaining, n_cand: int):
     """One NTC collision step of length min(dt_ntc, remaining) for a batch; returns (state, vmax2, dt).
 
     Every leaf of ``state`` and ``consts`` and ``vmax2``, ``remaining`` carry a leading batch
@@ -322,7 +318,7 @@ def _collide_step(state: DSMCState, consts: _Consts, vmax2, remaining, n_cand: i
     return new, vmax2, dt
 
 
-def _kick(state: DSMCState, consts: _Consts, span):
+def kick(state: DSMCState, consts: Constants, span):
     """Momentum-conserving Gaussian kicks for the time ``span`` since the last kick.
 
     v_i += xi0 sqrt(span) (z_i - mean z), z_i ~ N(0, 1) per component (Box-Muller; deviates
@@ -347,7 +343,7 @@ def _kick(state: DSMCState, consts: _Consts, span):
     return state._replace(v=v + amp.astype(dtype) * z, last_dt=span)
 
 
-def _kick_span(state: DSMCState, consts: _Consts, T_tr=None):
+def _kick_span(state: DSMCState, consts: Constants, T_tr=None):
     """Time between kicks: m xi0^2 span = kick_sawtooth x T_tr (inf without driving) [time].
 
     ``T_tr``: the state's m <|v - V|^2> / 2 if already known (``_temperatures``' third value).
@@ -361,7 +357,7 @@ def _kick_span(state: DSMCState, consts: _Consts, T_tr=None):
     return jnp.where(power > 0, consts.kick_sawtooth * T_tr / jnp.where(power > 0, power, 1.0), jnp.inf)
 
 
-def _temperatures(state: DSMCState, consts: _Consts):
+def _temperatures(state: DSMCState, consts: Constants):
     """(T_tr at the saw-tooth mid-point, T_rot, T_tr now) [energy] (the ghost, at rest, adds nothing)."""
     v = state.v.astype(jnp.float64)
     N = _n_real(state)
@@ -372,7 +368,7 @@ def _temperatures(state: DSMCState, consts: _Consts):
     return T_tr, T_rot, T_now
 
 
-def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int, vmax2, span):
+def _advance_interval(state: DSMCState, consts: Constants, delta, n_cand: int, vmax2, span):
     """Advance a batch (leading axis on every leaf) by exactly ``delta`` (B,) [time].
 
     ``vmax2`` (B,) = max_i |v_i|^2 and ``span`` (B,) = ``_kick_span`` of the state (carried from
@@ -388,11 +384,11 @@ def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int, vma
     slot used) until the others catch up, so every scene follows exactly the trajectory it
     has alone, and no step costs O(N) (a vmapped while loop would select whole states).
     """
-    step = _collide_step
-    kick = jax.vmap(_kick)
+    step = collide_step
+    kick_batch = jax.vmap(kick)
     n_k = jnp.where(delta > 0, jnp.maximum(1.0, jnp.ceil(delta / span - 1e-9)), 1.0)
     s_k = delta / n_k
-    bound = jax.vmap(_speed2_bound)
+    bound = jax.vmap(speed2_bound)
 
     def inner_cond(c):
         return jnp.any(c[2] < c[3])
@@ -417,7 +413,7 @@ def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int, vma
         # scenes already done get a zero-amplitude kick (v + 0 z = v exactly) and keep last_dt;
         # selecting between whole kicked and unkicked states would cost O(N) copies
         last_dt = s.last_dt
-        s = kick(s, consts, jnp.where(running, tau - t0, 0.0))
+        s = kick_batch(s, consts, jnp.where(running, tau - t0, 0.0))
         s = s._replace(last_dt=jnp.where(running, s.last_dt, last_dt))
         return s, jnp.where(running, bound(s.v), vmax2), tau, t_kick, k + running, n
 
@@ -427,7 +423,7 @@ def _advance_interval(state: DSMCState, consts: _Consts, delta, n_cand: int, vma
     return state, n, vmax2
 
 
-def _remix(state: DSMCState, consts: _Consts):
+def _remix(state: DSMCState, consts: Constants):
     """Rotate the whole particle array by a random offset (re-mixes the halves A and B)."""
     M = state.v.shape[0]
     u = _uniforms(consts.base ^ np.uint64(0xA5A5A5A5A5A5A5A5), state.step, 1)
@@ -439,7 +435,7 @@ def _remix(state: DSMCState, consts: _Consts):
     return state._replace(v=state.v[src], w=state.w[src], ghost=ghost)
 
 
-def _advance(state: DSMCState, consts: _Consts, deltas, n_cand: int):
+def _advance(state: DSMCState, consts: Constants, deltas, n_cand: int):
     """Advance a batch (leading axis B on every leaf) through the sample intervals ``deltas``
     (B, K), returning (state, samples).
 
@@ -455,37 +451,38 @@ def _advance(state: DSMCState, consts: _Consts, deltas, n_cand: int):
         span = jax.vmap(_kick_span)(s, consts, T_now)
         return (s, vmax2, span), {"T_tr": T_tr, "T_rot": T_rot, "collisions": s.collisions, "steps": n}
 
-    init = (state, jax.vmap(_speed2_bound)(state.v), jax.vmap(_kick_span)(state, consts))
+    init = (state, jax.vmap(speed2_bound)(state.v), jax.vmap(_kick_span)(state, consts))
     (state, _, _), out = jax.lax.scan(one, init, deltas.T)
     return state, {k: x.T for k, x in out.items()}
 
 
-def _advance_single(state: DSMCState, consts: _Consts, deltas, n_cand: int):
+def _advance_single(state: DSMCState, consts: Constants, deltas, n_cand: int):
     """``_advance`` for one scene (no leading axis): a batch of one."""
     add = lambda t: jax.tree_util.tree_map(lambda a: a[None], t)  # noqa: E731
     state, out = _advance(add(state), add(consts), deltas[None], n_cand)
     return jax.tree_util.tree_map(lambda a: a[0], state), {k: x[0] for k, x in out.items()}
 
 
-def _numpy_state(state: DSMCState) -> DSMCState:
+def numpy_state(state: DSMCState) -> DSMCState:
     """The batched state as writable NumPy arrays (the sequential kernel updates v, w in place)."""
     return DSMCState(np.array(state.v), np.array(state.w), np.array(state.step, np.uint64),
                      np.array(state.collisions, np.int64), np.array(state.last_dt, np.float64), None)
 
 
-def _sequential_consts(consts: _Consts) -> dict:
-    """The constants as the sequential kernel takes them: a dict of (B,) NumPy arrays."""
-    r = consts.rule
-    cd = {"base": consts.base, "r_n": r.normal_restitution, "rtm": r.max_tangential_restitution, "mu": r.friction,
-          "q": r.inertia_factor, "xi0": consts.xi0, "rate": consts.rate, "kick_sawtooth": consts.kick_sawtooth,
+def sequential_constants(consts: Constants) -> dict:
+    """The constants as the sequential kernel takes them: "rule" (the batch's CollisionRule, (B,)
+    leaves) and a dict of (B,) NumPy arrays for the rest."""
+    cd = {"base": consts.base, "xi0": consts.xi0, "rate": consts.rate, "kick_sawtooth": consts.kick_sawtooth,
           "radius": consts.radius, "mass": consts.mass}
-    return {k: np.atleast_1d(np.asarray(x)) for k, x in cd.items()}
+    out = {k: np.atleast_1d(np.asarray(x)) for k, x in cd.items()}
+    out["rule"] = consts.rule
+    return out
 
 
-def _advance_sequential(state: DSMCState, consts: dict, deltas, n_cand: int = 0):
+def advance_sequential(state: DSMCState, consts: dict, deltas, n_cand: int = 0):
     """``_advance`` with the sequential kernel (``roughgas.dsmc_sequential``) for a batch.
 
-    ``consts``: from ``_sequential_consts``; ``n_cand`` is unused (the NTC chunk's signature).
+    ``consts``: from ``sequential_constants``; ``n_cand`` is unused (the NTC chunk's signature).
     Same state and samples as the NTC chunk (``steps``: candidates per interval).
     A numba compilation (first call in a process without the on-disk cache) counts in ``trace_count``.
     """
@@ -529,7 +526,7 @@ _advance_batch_jit = jax.jit(_advance, static_argnums=3, **_JIT_OPTIONS)
 # ----------------------------------------------------------------------------------------------
 
 
-def _consts(scene, *, equilibrate: bool, kick_sawtooth: float = None) -> _Consts:
+def constants(scene, *, equilibrate: bool, kick_sawtooth: float = None) -> Constants:
     p, c = scene.particles, scene.collision
     phi = p.area_fraction
     n = 4.0 * phi / (math.pi * p.diameter**2)
@@ -542,7 +539,7 @@ def _consts(scene, *, equilibrate: bool, kick_sawtooth: float = None) -> _Consts
         xi0 = scene.driving.xi0
     a = 0.5 * p.diameter
     f = jnp.float64
-    return _Consts(
+    return Constants(
         rule=CollisionRule(*(jnp.asarray(x, f) for x in (rule.normal_restitution, rule.max_tangential_restitution,
                                                           rule.friction, rule.inertia_factor))),
         xi0=jnp.asarray(xi0, f), rate=jnp.asarray(rate, f), kick_sawtooth=jnp.asarray(KICK_SAWTOOTH if kick_sawtooth is None else kick_sawtooth, f), radius=jnp.asarray(a, f),
@@ -555,7 +552,7 @@ def _dtype(scene):
     return jnp.float32 if scene.numerics.dtype == "float32" else jnp.float64
 
 
-def _initial_state(scene, ghost: bool = True) -> DSMCState:
+def initial_state(scene, ghost: bool = True) -> DSMCState:
     """Gaussian velocities at T0 (zero mean, rescaled to T0 exactly), Gaussian spins at T_rot0.
 
     ``ghost``: append the NTC engine's inert ghost particle when N is odd.
@@ -616,176 +613,25 @@ def _stack(trees):
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *trees)
 
 
-def _save_checkpoint(path: Path, payload: dict) -> None:
-    from .io import write_bytes_atomic
-
-    buf = _io.BytesIO()
-    np.savez(buf, **payload)
-    write_bytes_atomic(path, buf.getvalue())
-
-
 def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, resume: bool = False,
-              method: str = "sequential", dt_factor: float = None, kick_sawtooth: float = None) -> list[RunResult]:
+              method: str = "sequential", dt_factor: float = None, kick_sawtooth: float = None,
+              **kwargs) -> list[RunResult]:
     """Run several scenes with the same N (and number of samples) as one batch.
 
     Returns one ``RunResult`` per scene (see ``run``). Scenes may differ in every physical
     and protocol value; each keeps its own seed and random stream. ``method="sequential"``
     runs the scenes in parallel threads (one per core), ``"ntc"`` as one vmapped computation.
+    The engine is ``roughgas.engines.DSMC`` under the protocol driver ``roughgas.engines.run``
+    (``kwargs``: its allow_large, on_checkpoint).
     """
-    scenes = list(scenes)
-    _check_batch(scenes)
-    if method not in METHODS:
-        raise ParameterError(f"method = {method!r}; allowed: {', '.join(METHODS)}")
-    seq = method == "sequential"
-    if seq and dt_factor is not None:
-        raise ParameterError("dt_factor applies to method='ntc' only (the sequential method has no time step)")
-    dt_factor = DEFAULT_DT_FACTOR if dt_factor is None else dt_factor
-    check_range("dt_factor", dt_factor, 0.0, 1.0, low_open=True)
-    kick_sawtooth = KICK_SAWTOOTH if kick_sawtooth is None else kick_sawtooth
-    check_range("kick_sawtooth", kick_sawtooth, 0.0, 1.0, low_open=True)
-    B = len(scenes)
-    batched = B > 1 or seq  # the sequential kernel always takes a leading batch axis
-    advance = _advance_sequential if seq else (_advance_batch_jit if B > 1 else _advance_jit)
-    N = scenes[0].particles.N
-    t_samples = [_schedule(s)[0] for s in scenes]
-    S1 = len(t_samples[0])
-    K = _schedule(scenes[0])[1]
-    eq_lists = [_schedule(s)[2] for s in scenes]
-    n_eq = max(len(e) for e in eq_lists)
+    from .engines import DSMC, run as drive  # the engine lives above this module (roughgas.engines)
 
-    def prep(x):
-        return x if batched else jax.tree_util.tree_map(lambda a: a[0], x)
-
-    # elastic smooth equilibration keeps a Maxwellian stationary at any dt (|g| is conserved by
-    # each collision: detailed balance), so it runs at the majorant limit
-    consts_eq = prep(_stack([_consts(s, equilibrate=True, kick_sawtooth=kick_sawtooth) for s in scenes]))
-    consts_run = prep(_stack([_consts(s, equilibrate=False, kick_sawtooth=kick_sawtooth) for s in scenes]))
-    state = prep(_stack([_initial_state(s, ghost=not seq) for s in scenes]))
-    if seq:
-        state = _numpy_state(state)
-        seq_consts_eq, seq_consts_run = _sequential_consts(consts_eq), _sequential_consts(consts_run)
-    n_cand = _n_candidates(N + N % 2, dt_factor)
-
-    # intervals: equilibration (padded with zeros), then the driven sample intervals
-    eq = np.zeros((B, n_eq))
-    for i, e in enumerate(eq_lists):
-        eq[i, : len(e)] = e
-    run_d = np.stack([np.full(S1 - 1, s.protocol.sample_interval) for s in scenes])
-    n_eq_chunks = -(-n_eq // K)
-    n_run_chunks = -(-(S1 - 1) // K)
-    eq = np.pad(eq, ((0, 0), (0, n_eq_chunks * K - n_eq)))
-    run_d = np.pad(run_d, ((0, 0), (0, n_run_chunks * K - (S1 - 1))))
-
-    samples = {k: np.zeros((B, S1)) for k in ("T_tr", "T_rot", "collisions", "steps")}
-    ckpt = Path(checkpoint_dir) / CHECKPOINT_NAME if checkpoint_dir is not None else None
-    interval = scenes[0].numerics.checkpoint_interval
-    chunk_done = 0  # chunks completed, over equilibration then driven chunks
-    compile_s = 0.0
-    if resume and ckpt is not None and ckpt.is_file():
-        data = np.load(ckpt)
-        if int(data["N"]) != N or int(data["B"]) != B or not np.array_equal(data["seeds"], [s.protocol.seed for s in scenes]):
-            raise ParameterError(f"checkpoint {ckpt} belongs to a different run (N, batch or seeds differ)")
-        saved_method = str(data["method"]) if "method" in data else "ntc"
-        if saved_method != method:
-            raise ParameterError(f"checkpoint {ckpt} was written by method={saved_method!r}, not {method!r}")
-        dt = _dtype(scenes[0])
-        state = DSMCState(jnp.asarray(data["v"], dt), jnp.asarray(data["w"], dt), jnp.asarray(data["step"], jnp.uint64),
-                          jnp.asarray(data["collisions"], jnp.int64), jnp.asarray(data["last_dt"], jnp.float64),
-                          jnp.asarray(data["ghost"], jnp.int32) if N % 2 and not seq else None)
-        state = state if batched else jax.tree_util.tree_map(lambda a: a[0], state)
-        if seq:
-            state = _numpy_state(state)
-        for k in samples:
-            samples[k] = np.array(data[f"sample_{k}"])
-        chunk_done = int(data["chunk_done"])
-
-    total_chunks = n_eq_chunks + n_run_chunks
-    wall0 = time.perf_counter()
-    run_wall = 0.0
-    timed_collisions = 0
-    last_ckpt_t = -math.inf
-    for chunk in range(chunk_done, total_chunks):
-        driven = chunk >= n_eq_chunks
-        if driven and chunk == n_eq_chunks:
-            # t = 0: record the initial sample, reset the collision counter
-            state = state._replace(collisions=jnp.zeros_like(state.collisions), last_dt=jnp.zeros_like(state.last_dt))
-            T_tr0, T_rot0, _ = (jax.vmap(_temperatures) if batched else _temperatures)(
-                jax.tree_util.tree_map(jnp.asarray, state), consts_run)
-            samples["T_tr"][:, 0] = np.atleast_1d(np.asarray(T_tr0))
-            samples["T_rot"][:, 0] = np.atleast_1d(np.asarray(T_rot0))
-        c = chunk - n_eq_chunks
-        deltas = run_d[:, c * K : (c + 1) * K] if driven else eq[:, chunk * K : (chunk + 1) * K]
-        consts = consts_run if driven else consts_eq
-        if seq:  # converted once: JAX-to-NumPy transfers cost ~0.5 ms a chunk
-            consts = seq_consts_run if driven else seq_consts_eq
-        before = trace_count()
-        coll_before = int(np.sum(np.asarray(state.collisions)))
-        t0 = time.perf_counter()
-        state, out = advance(state, consts, deltas if seq else jnp.asarray(deltas if batched else deltas[0]), n_cand)
-        jax.block_until_ready(out)
-        elapsed = time.perf_counter() - t0
-        if trace_count() > before:  # (the sequential kernel counts its numba compilations here too)
-            compile_s += elapsed  # includes running this chunk once; see info["compile_s"] doc
-        elif driven:
-            run_wall += elapsed
-            timed_collisions += int(np.sum(np.asarray(state.collisions))) - coll_before
-        if driven:
-            lo = 1 + c * K
-            hi = min(S1, lo + K)
-            for k in samples:
-                samples[k][:, lo:hi] = np.atleast_2d(np.asarray(out[k]))[:, : hi - lo] if batched else np.asarray(out[k])[None, : hi - lo]
-        if progress:
-            print(f"\rdsmc: chunk {chunk + 1}/{total_chunks}", end="", file=sys.stderr, flush=True)
-        t_sim = (c + 1) * K * scenes[0].protocol.sample_interval if driven else 0.0
-        if ckpt is not None and (interval is None or t_sim - last_ckpt_t >= interval or chunk == total_chunks - 1):
-            last_ckpt_t = t_sim
-            st = jax.tree_util.tree_map(lambda a: np.asarray(a) if batched else np.asarray(a)[None], state)
-            _save_checkpoint(ckpt, dict(
-                N=N, B=B, seeds=np.array([s.protocol.seed for s in scenes]), chunk_done=chunk + 1, method=method,
-                v=st.v, w=st.w, step=st.step, collisions=st.collisions, last_dt=st.last_dt,
-                ghost=st.ghost if st.ghost is not None else np.zeros(B, np.int32),
-                **{f"sample_{k}": x for k, x in samples.items()}))
-    if progress:
-        print(file=sys.stderr)
-    wall = time.perf_counter() - wall0
-
-    # throughput over the driven chunks that did not compile (all scenes of the batch together)
-    collisions_per_s = timed_collisions / run_wall if run_wall > 0 else float("nan")
-    results = []
-    for i, scene in enumerate(scenes):
-        steps_i = samples["steps"][i, 1:].sum()
-        duration_i = t_samples[i][-1]
-        info = {
-            "engine": "dsmc",
-            "seed": scene.protocol.seed,
-            "N": N,
-            "wall_s": wall,
-            "compile_s": compile_s,
-            "collisions_per_s": collisions_per_s,
-            "method": method,
-            "dt": float(duration_i / steps_i) if steps_i else float("nan"),
-            "steps": int(steps_i),
-            "time_step": ("none: one candidate pair at a time, dt_c = 2 / (N 2 n sigma chi G), G = 2 max|v| tracked "
-                          "('steps' counts candidates, 'dt' their mean spacing)") if seq else
-                         "adaptive NTC: dt = 2 n_c q / (N 2 n sigma chi G), G = 2 max|v| tracked (mean dt reported as 'dt')",
-            "dt_factor": None if seq else dt_factor,
-            "candidates_per_step": 1 if seq else n_cand,
-            "kick_sawtooth": kick_sawtooth,
-            "batch_size": B,
-            "ignored_numerics": [k for k in _IGNORED_NUMERICS if getattr(scene.numerics, k) != getattr(_DEFAULT_NUMERICS, k)],
-            "dtype": scene.numerics.dtype,
-            "sampling": "T_tr at the mid-point of the last kick's saw-tooth (see roughgas.dsmc)",
-            "resumed": bool(resume and chunk_done > 0),
-        }
-        results.append(RunResult(
-            t=t_samples[i].copy(), T_tr=samples["T_tr"][i].copy(), T_rot=samples["T_rot"][i].copy(),
-            collisions=samples["collisions"][i].astype(np.int64), info=info,
-        ))
-    return results
+    engine = DSMC(method=method, dt_factor=dt_factor, kick_sawtooth=kick_sawtooth)
+    return drive(engine, list(scenes), progress=progress, checkpoint_dir=checkpoint_dir, resume=resume, **kwargs)
 
 
 def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = False, method: str = "sequential",
-        dt_factor: float = None, kick_sawtooth: float = None) -> RunResult:
+        dt_factor: float = None, kick_sawtooth: float = None, **kwargs) -> RunResult:
     """Simulate one scene with DSMC; returns a ``roughgas.output.RunResult``.
 
     Samples t = 0, sample_interval, ... duration [time] (t = 0 when driving starts): T_tr, T_rot
@@ -802,4 +648,4 @@ def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = Fa
     knobs (smaller is more accurate and slower).
     """
     return run_batch([scene], progress=progress, checkpoint_dir=checkpoint_dir, resume=resume, method=method,
-                     dt_factor=dt_factor, kick_sawtooth=kick_sawtooth)[0]
+                     dt_factor=dt_factor, kick_sawtooth=kick_sawtooth, **kwargs)[0]
