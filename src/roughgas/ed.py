@@ -46,18 +46,17 @@ import numpy as np
 
 from . import ed_kernel as K
 from ._rng import _GOLDEN, mix64
-from ._validate import ParameterError, check_range
+from ._validate import ParameterError
 from .output import RunResult
 from .scenes import Numerics
 
-__all__ = ["run", "run_batch", "EventDriven", "EDPlan", "EDState", "DEFAULT_TC", "DEFAULT_KICKS", "CHECKPOINT_NAME"]
+__all__ = ["run", "run_batch", "EventDriven", "EDPlan", "EDState", "DEFAULT_TC", "DEFAULT_KICKS"]
 
 #: TC-model time t_c in mean free times at T_ref.
 DEFAULT_TC = 1e-5
 #: driving kicks per disc per mean free time at T_ref.
 DEFAULT_KICKS = 1.0
 DEFAULT_CHUNKS = 20
-CHECKPOINT_NAME = "ed_checkpoint.npz"
 
 _STREAM = np.uint64(0x6A09E667F3BCC909)  # the ED stream, apart from the DSMC and soft-sphere ones
 _DEFAULT_NUMERICS = Numerics()
@@ -142,12 +141,10 @@ def _check_scenes(scenes) -> None:
 
 
 class EventDriven:
-    """The event-driven hard-disc engine (name ``"ed"``); knobs come from the scenes' [numerics]."""
+    """The event-driven hard-disc engine's contract methods (``roughgas.engines.EventDriven``
+    registers it as the Engine ``"ed"``); knobs come from the scenes' [numerics]."""
 
     name = "ed"
-
-    def fingerprint(self) -> dict:
-        return {"engine": self.name}
 
     # ------------------------------------------------------------------ plan
     def prepare(self, scenes) -> EDPlan:
@@ -325,85 +322,15 @@ class EventDriven:
         return out
 
 
-# ---------------------------------------------------------------------- protocol (host loop)
-
-
-def _save(path, engine, plan, st, samples, eq_done):
-    import io as _io
-    import json
-
-    from .io import write_bytes_atomic
-
-    arrays, meta = engine.state_arrays(plan, st)
-    meta = dict(meta, eq_done=eq_done, scenes="\n".join(s.to_toml() for s in plan.scenes))
-    buf = _io.BytesIO()
-    np.savez(buf, meta=np.asarray(json.dumps(meta)), **arrays, **{f"sample_{k}": v for k, v in (samples or {}).items()})
-    write_bytes_atomic(path, buf.getvalue())
-
-
-def _load(path, engine, plan):
-    import json
-
-    with np.load(path) as data:
-        meta = json.loads(str(data["meta"]))
-        if meta["scenes"] != "\n".join(s.to_toml() for s in plan.scenes):
-            raise ParameterError(f"checkpoint {path} belongs to a different scene; remove it or use another directory")
-        arrays = {k: data[k] for k in data.files if k != "meta" and not k.startswith("sample_")}
-        samples = {k[7:]: data[k] for k in data.files if k.startswith("sample_")} or None
-    return engine.state_from_arrays(plan, arrays, meta), samples, int(meta["eq_done"])
+# ---------------------------------------------------------------------- entry points
 
 
 def run_batch(scenes, *, progress: bool = False, checkpoint_dir=None, resume: bool = False) -> list[RunResult]:
-    """Simulate scenes that share [particles], [numerics] and the protocol's times (threads, one per core).
+    """Simulate scenes that share [particles], [numerics] and the protocol's times (threads, one per core)
+    under the protocol driver (``roughgas.engines.run``). Returns one RunResult per scene (see ``run``)."""
+    from .engines import EventDriven as _Registered, run as _drive
 
-    Returns one RunResult per scene (see ``run``).
-    """
-    import sys
-    from pathlib import Path
-
-    scenes = list(scenes)
-    wall0 = time.perf_counter()
-    engine = EventDriven()
-    plan = engine.prepare(scenes)
-    ckpt = Path(checkpoint_dir) / CHECKPOINT_NAME if checkpoint_dir is not None else None
-    S = len(plan.sample_times) - 1
-    if resume and ckpt is not None and ckpt.is_file():
-        st, samples, eq_done = _load(ckpt, engine, plan)
-    else:
-        st, samples, eq_done = engine.initial_state(plan), None, 0
-    since = 0
-    while eq_done < len(plan.equilibration_chunks):
-        st = engine.equilibrate(plan, st, plan.equilibration_chunks[eq_done])
-        eq_done += 1
-        if progress:
-            print(f"\red: equilibrating {eq_done}/{len(plan.equilibration_chunks)}", end="", file=sys.stderr, flush=True)
-        since += 1
-        if ckpt is not None and (since >= plan.checkpoint_every or eq_done == len(plan.equilibration_chunks)):
-            _save(ckpt, engine, plan, st, samples, eq_done)
-            since = 0
-    if samples is None:
-        st = engine.switch_on(plan, st)
-        samples = {k: np.asarray(v)[:, None] for k, v in engine.observe(plan, st).items()}
-    while st.samples_done < S:
-        n = min(plan.samples_per_chunk, S - st.samples_done)
-        st, new = engine.drive(plan, st, n)
-        samples = {k: np.concatenate([samples[k], np.asarray(new[k])[:, :n]], axis=1) for k in samples}
-        if progress:
-            print(f"\red: driving {st.samples_done}/{S}", end="", file=sys.stderr, flush=True)
-        since += 1
-        if ckpt is not None and (since >= plan.checkpoint_every or st.samples_done == S):
-            _save(ckpt, engine, plan, st, samples, eq_done)
-            since = 0
-    if progress:
-        print(file=sys.stderr)
-    wall = time.perf_counter() - wall0
-    results = []
-    for b, info in enumerate(engine.describe(plan, st)):
-        info = dict(info, wall_s=wall, resumed=bool(resume))
-        info["observables"] = {"T_tr_local": samples["T_tr_local"][b]}
-        results.append(RunResult(t=plan.sample_times.copy(), T_tr=samples["T_tr"][b].copy(), T_rot=samples["T_rot"][b].copy(),
-                                 collisions=samples["collisions"][b].astype(np.int64), info=info))
-    return results
+    return _drive(_Registered(), list(scenes), progress=progress, checkpoint_dir=checkpoint_dir, resume=resume)
 
 
 def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = False) -> RunResult:
@@ -414,7 +341,7 @@ def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = Fa
     counters of ``roughgas.ed_kernel.COUNT_NAMES`` (collisions, cell crossings, kicks, stale
     events, guarded collisions, overlap corrections, predictions), max_overlap, the knobs, wall_s,
     compile_s (chunks that compiled, including running them), collisions_per_s (the others).
-    With ``checkpoint_dir`` a checkpoint is written there (atomically); ``resume=True``
-    continues from it on the identical trajectory.
+    With ``checkpoint_dir`` the driver checkpoints there (atomically); ``resume=True`` continues
+    from the checkpoint on the identical trajectory.
     """
     return run_batch([scene], progress=progress, checkpoint_dir=checkpoint_dir, resume=resume)[0]
