@@ -70,7 +70,8 @@ from ._validate import ParameterError
 from .contact import ContactLaw, contact_duration_factor, damping_ratio_from_restitution
 from .output import RunResult
 
-__all__ = ["run", "run_batch", "SimulationError", "prepare", "lattice", "MAX_OVERLAP", "MIN_STEPS_PER_CONTACT"]
+__all__ = ["run", "run_batch", "SimulationError", "prepare", "lattice", "contact_laws", "batch_params", "MAX_OVERLAP",
+           "MIN_STEPS_PER_CONTACT"]
 
 #: Overlap / diameter at which a run stops.
 MAX_OVERLAP = 0.05
@@ -369,6 +370,16 @@ def contact_laws(scenes, plan: Plan):
     ]
     law_eq = ContactLaw.from_restitution(1.0, -1.0, math.inf, plan.contact_time, p.mass, p.inertia_factor)
     return laws, law_eq
+
+
+def batch_params(scenes, plan: Plan):
+    """(params of the equilibration, params of the driven run, the scenes' contact laws): the
+    traced ``integrator.Params`` of a batch (leading axis), from ``contact_laws``."""
+    laws, law_eq = contact_laws(scenes, plan)
+    kdt = plan.kick_interval * plan.dt
+    params_eq = _stack([ig.Params(law_eq, 0.0, plan.dt, kdt) for _ in scenes])
+    params_run = _stack([ig.Params(law, s.driving.xi0, plan.dt, kdt) for law, s in zip(laws, scenes)])
+    return params_eq, params_run, laws
 
 
 def _pad_pairs(state: ig.State, capacity: int) -> ig.State:

@@ -71,10 +71,7 @@ class SoftSphere(Engine):
     def prepare(self, scenes) -> Plan:
         num = sim.prepare(scenes)
         p = scenes[0].particles
-        laws, law_eq = sim.contact_laws(scenes, num)
-        kdt = num.kick_interval * num.dt
-        params_eq = sim._stack([ig.Params(law_eq, 0.0, num.dt, kdt) for _ in scenes])
-        params_run = sim._stack([ig.Params(law, s.driving.xi0, num.dt, kdt) for law, s in zip(laws, scenes)])
+        params_eq, params_run, laws = sim.batch_params(scenes, num)
         n_eq = num.equilibration_steps
         eq_chunk = max(1, int(math.ceil(n_eq / sim.DEFAULT_CHUNKS))) if n_eq else 0
         eq_steps = [min(eq_chunk, n_eq - k) for k in range(0, n_eq, eq_chunk)] if n_eq else []
