@@ -90,9 +90,18 @@ def run(engine: Engine, scenes, *, progress: bool = False, checkpoint_dir=None, 
     scenes = list(scenes)
     if not scenes:
         raise ParameterError("run needs at least one scene")
+    if isinstance(progress, Progress):  # the caller's bars: it closes them
+        return _run(engine, scenes, progress, checkpoint_dir, resume, allow_large, on_checkpoint)
+    bar = Progress(enabled=progress, prefix=f"roughgas {engine.name}")
+    try:
+        return _run(engine, scenes, bar, checkpoint_dir, resume, allow_large, on_checkpoint)
+    finally:
+        bar.close()
+
+
+def _run(engine: Engine, scenes: list, bar: Progress, checkpoint_dir, resume: bool, allow_large: bool,
+         on_checkpoint) -> list:
     wall0 = time.perf_counter()
-    own_bar = not isinstance(progress, Progress)
-    bar = Progress(enabled=progress, prefix=f"roughgas {engine.name}") if own_bar else progress
     bar.phase("preparing")
     plan = engine.prepare(scenes)
     check_memory(plan.memory_bytes, allow_large)
@@ -180,6 +189,4 @@ def run(engine: Engine, scenes, *, progress: bool = False, checkpoint_dir=None, 
                       collisions=np.asarray(samples["collisions"][k]).astype(np.int64), info=info)
         r.steady = measured_steady_state(r, N=scenes[k].particles.N)  # as meta.json's "steady" (write_run)
         results.append(r)
-    if own_bar:
-        bar.close()
     return results
