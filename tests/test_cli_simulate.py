@@ -178,3 +178,36 @@ def test_soft_engine_resume_from_run_directory(soft_run, tmp_path):
     after = read_csv(copy / "temperatures.csv")
     for key in ("t", "T_tr", "T_rot", "collisions"):
         np.testing.assert_array_equal(after[key], before[key], err_msg=key)
+
+
+def test_out_is_checked_before_the_engine_runs(tmp_path, capsys, stand_in):
+    (tmp_path / "file").write_text("x")
+    for out, words in ((tmp_path / "file", "existing file"), (tmp_path / "file" / "run", "not a directory")):
+        assert main(["simulate", "demo", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--out" in err[0] and words in err[0], err
+    assert not stand_in.calls  # refused before compiling or running anything
+
+
+HAVE_DSMC = importlib.util.find_spec("roughgas.dsmc") is not None
+
+
+@pytest.mark.skipif(not HAVE_DSMC, reason="roughgas.dsmc is not installed")
+def test_free_cooling_run_with_dsmc_writes_haff_law(tmp_path, capsys):
+    # xi0 = 0 is a valid scene; it used to crash after the whole run (T_tr / T^eq with T^eq = 0).
+    (tmp_path / "cool.toml").write_text(TINY.replace("[protocol]", "[driving]\nxi0 = 0.0\n[protocol]"))
+    out = tmp_path / "run"
+    assert main(["simulate", str(tmp_path / "cool.toml"), "--out", str(out), "--engine", "dsmc", "--no-progress"]) == 0
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["steady"] is None and "Haff" in meta["steady_note"]
+    hc = meta["theory"]["paper"]
+    cols = read_csv(out / "temperatures.csv")
+    # DSMC is exact for the homogeneous gas the MF theory describes; over 2 time units from
+    # T = 1 the gas cools by ~(1 + t/t_0)^-2 and the measured T_tr follows the MF curve to the
+    # noise of 64 particles (relative sd ~ 1/sqrt(64) = 12% per sample, ~2% over 20 samples)
+    # plus the closure's known few-% offset at finite mu: 15%.
+    assert cols["T_tr"][-1] < 0.8 * cols["T_tr"][0]
+    assert hc["sim_over_theory"]["T_tr"] == pytest.approx(1.0, abs=0.15)
+    assert 0 < hc["R_hcs"] < 1 and hc["t_0"] > 0
+    assert "no steady state" in capsys.readouterr().out
+    assert (out / "temperatures.png").read_bytes()[:4] == b"\x89PNG"

@@ -183,3 +183,39 @@ def test_usage_errors_are_one_line_exit_2(argv, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "error" in err
+
+
+@pytest.mark.parametrize("t_end", ["inf", "nan"])
+def test_infinite_t_end_is_one_line_without_warnings(t_end, capsys, tmp_path):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy RuntimeWarnings (linspace to inf) would fail here
+        assert main(["theory", "--t-end", t_end, "--out", str(tmp_path / "c.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--t-end" in err[0] and "(0, inf)" in err[0] and "ts" not in err[0].split()
+
+
+def test_output_paths_are_checked_before_any_work(tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    for argv, words in [
+        (["--out", str(tmp_path)], "--out"),  # a directory where a file is needed
+        (["--plot", str(tmp_path / "file" / "p.png")], "--plot"),  # under a file
+        (["--out", str(tmp_path / "c.csv"), "--plot", str(tmp_path / "c.csv")], "same file"),
+    ]:
+        assert main(["theory", "--t-end", "1", *argv]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0], err
+
+
+def test_curve_csv_records_parameters_closure_and_units(tmp_path, capsys):
+    from roughgas.io import read_csv_header
+
+    csv = tmp_path / "c.csv"
+    # 61 samples with the paper closure: the solve compiled by test_curves_csv_and_png is reused.
+    assert main(["theory", "--rn", "0.9", "--xi0", "0.5", "--t-end", "6", "--samples", "61", "--out", str(csv)]) == 0
+    cols, header = read_csv_header(csv)
+    assert header["closure"] == "paper"
+    assert header["parameters"]["rn"] == 0.9 and header["parameters"]["xi0"] == 0.5 and header["parameters"]["phi"] == 0.34
+    assert header["units"] == {"t": "time", "T_tr": "energy", "T_rot": "energy"}
+    assert "0.5," in csv.read_text()  # t = 0.5 written shortest, not 0.50000000000000000

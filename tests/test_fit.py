@@ -149,7 +149,7 @@ def test_bad_input_raises_parameter_error():
         F.RunData(TS, -np.ones_like(TS), np.ones_like(TS), run.params)
 
 
-def test_cli_fit_writes_json_and_plot(tmp_path, capsys):
+def test_cli_fit_writes_json_and_plot(tmp_path, capsys, monkeypatch):
     from roughgas.cli import main
     from roughgas.io import write_csv_atomic
     from roughgas.scenes import load_scene
@@ -161,15 +161,48 @@ def test_cli_fit_writes_json_and_plot(tmp_path, capsys):
     start = scene.replace(**{"collision.max_tangential_restitution": 0.0, "collision.friction": 1.0})
     (tmp_path / "run.toml").write_text(start.to_toml())
     out = tmp_path / "fit.json"
+    import roughgas.plotting
+
+    figures = []
+    real_save = roughgas.plotting.save_and_close
+    monkeypatch.setattr(roughgas.plotting, "save_and_close", lambda fig, path, **kw: (figures.append(fig), real_save(fig, path, **kw))[1])
     assert main(["fit", str(tmp_path / "run.csv"), "--free", "rtm,mu", "--closure", "paper", "--out", str(out)]) == 0
     doc = json.loads(out.read_text())
     assert set(doc["estimates"]) == {"rtm", "mu"} and set(doc["standard_errors"]) == {"rtm", "mu"}
     assert doc["data"] == [str(tmp_path / "run.csv")]
-    assert doc["iterations"] > 0 and doc["loss"] > 0
-    assert doc["identifiability"]["identifiable"] is False  # one run, paper closure
+    assert doc["optimizer"]["iterations"] > 0 and doc["loss"] > 0
+    assert doc["identifiability"]["identifiable"] is False and doc["identifiable"] is False  # one run, paper closure
+    assert doc["optimizer"]["converged"] is True  # a minimum was reached: a separate fact, explicit field
+    assert "converged" not in doc  # no bare 'converged: true' beside 'unidentifiable'
     assert doc["standard_errors"]["rtm"] == "inf"
+    # theta[1] is 1/(1+mu): labelled so; the covariance is inf/null where the error is inf.
+    assert doc["coordinates"]["labels"] == ["rtm", "1/(1+mu)"] and doc["coordinates"]["parameters"] == ["rtm", "mu"]
+    cov = doc["coordinates"]["covariance"]
+    assert cov[0][0] == "inf" and cov[1][1] == "inf" and cov[0][1] is None and cov[1][0] is None
+    # The scene is named by the scene, with its file.
+    assert doc["scenes"] == [{"name": "run", "file": str(tmp_path / "run.toml")}]
     assert (tmp_path / "fit.png").stat().st_size > 1000
-    capsys.readouterr()
+    # Log axes with plain tick labels (matplotlib's default reads 1.1x10^0 on a narrow range).
+    (fig,) = figures
+    labels = [t.get_text() for ax in fig.axes for t in ax.yaxis.get_ticklabels(which="both") if t.get_text()]
+    assert labels and not any("times" in x or "^" in x for x in labels), labels
+    text = capsys.readouterr().out
+    # The +- inf comes with the reason and the remedy.
+    assert "only the effective <r_t>" in text and "--closure coulomb" in text and "several r_n" in text
+    # --out f.png would have overwritten the plot with the JSON: refused before fitting.
+    assert main(["fit", str(tmp_path / "run.csv"), "--out", str(tmp_path / "f.png")]) == 2
+    assert "overwrite" in capsys.readouterr().err and not (tmp_path / "f.png").exists()
+    # Header-only and empty CSVs: one line naming the file, no traceback, no numpy warning.
+    import warnings
+
+    for text, words in (("t,T_tr,T_rot\n", "no data rows"), ("", "empty file")):
+        (tmp_path / "h.csv").write_text(text)
+        (tmp_path / "h.toml").write_text(start.to_toml())
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            assert main(["fit", str(tmp_path / "h.csv"), "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0] and "h.csv" in err[0], err
     assert main(["fit", str(tmp_path / "missing.csv"), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not found" in err[0]

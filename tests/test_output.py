@@ -151,3 +151,68 @@ def test_write_run_files(tmp_path):
     png = (tmp_path / "run" / "temperatures.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert meta["steady"]["T_tr"] == s["T_tr"]
+
+
+def _constant_rt_cooling(r_n, r_t, phi, q=0.4):
+    """Homogeneous cooling of the constant-r_t theory in closed form (docs/physics.md, MF
+    equations at xi0 = 0): rho_hcs the positive root of B rho^2 + (2C - A) rho - 2B = 0 and
+    Haff's coefficient k = G (A - B rho_hcs), G = 4 n chi sqrt(pi) (sigma = m = 1)."""
+    eta = q * (1 + r_t) / (2 * (1 + q))
+    A = (1 - r_n**2) / 4 + eta * (1 - eta) / 2
+    B, C = eta**2 / (2 * q), eta / (2 * q) * (1 - eta / q)
+    b = 2 * C - A
+    rho = (-b + math.sqrt(b * b + 8 * B * B)) / (2 * B)
+    n, chi = 4 * phi / math.pi, (1 - 7 * phi / 16) / (1 - phi) ** 2
+    return rho, 4 * n * chi * math.sqrt(math.pi) * (A - B * rho)
+
+
+def test_free_cooling_run_directory_shows_haff_law(tmp_path):
+    # xi0 = 0 used to end in ZeroDivisionError (T_tr / T_tr^eq with T^eq = 0). Now: no steady
+    # state (null, with the reason), the homogeneous cooling state and Haff's law instead.
+    scene = load_scene("dilute").replace(**{"driving.xi0": 0.0, "collision.friction": math.inf})
+    c = scene.collision
+    rho, k = _constant_rt_cooling(c.normal_restitution, c.max_tangential_restitution, scene.particles.area_fraction)
+    # The README quotes 0.548 at the paper's point (r_n = 0.95, <r_t> = 0.363); the closed form gives it too.
+    assert _constant_rt_cooling(0.95, 0.3626, 0.34)[0] == pytest.approx(0.548, abs=1e-3)
+    # A synthetic run already in the cooling state: T_tr on Haff's law, T_rot = rho T_tr, 0.5% noise.
+    rng = np.random.default_rng(8)
+    t = np.linspace(0.0, 20.0, 201)
+    T_tr = 1.0 / (1.0 + 0.5 * k * t) ** 2 * (1 + 0.005 * rng.standard_normal(t.size))
+    T_tr[0] = 1.0
+    T_rot = rho * T_tr
+    result = RunResult(t, T_tr, T_rot, np.cumsum(np.full(t.size, 10.0)), {"engine": "fake", "N": 1024})
+    meta = write_run(tmp_path / "cool", scene, result)
+    on_disk = json.loads((tmp_path / "cool" / "meta.json").read_text())
+    assert on_disk["steady"] is None and "free cooling" in on_disk["steady_note"]
+    hc = on_disk["theory"]["constant"]
+    # Closed form against the code's bisection: 1e-12; k: the same formula, rounding only.
+    assert hc["R_hcs"] == pytest.approx(rho, rel=1e-12)
+    assert hc["k"] == pytest.approx(k, rel=1e-12)
+    assert hc["t_0"] == pytest.approx(2.0 / k, rel=1e-12)  # T_tr(0) = 1
+    # The MF curve (an ODE solve from the run's first sample) is Haff's law here: the data sit
+    # on it to the noise (0.5% per sample, ~0.05% for the mean over 100 samples; 5 sigma).
+    r = hc["sim_over_theory"]
+    assert r["T_tr"] == pytest.approx(1.0, abs=5 * max(r["T_tr_err"], 5e-4))
+    assert r["R"] == pytest.approx(1.0, abs=5 * max(r["R_err"], 5e-4))
+    assert hc["T_tr_end"] == pytest.approx(1.0 / (1.0 + 10.0 * k) ** 2, rel=1e-6)  # solver rtol 1e-8
+    assert meta["theory"] == on_disk["theory"]
+    assert (tmp_path / "cool" / "temperatures.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_temperatures_csv_says_what_it_holds(tmp_path):
+    from roughgas.io import read_csv_header
+
+    scene = load_scene("demo")
+    result, _ = fake_result(scene, np.random.default_rng(9))
+    write_run(tmp_path / "run", scene, result)
+    cols, header = read_csv_header(tmp_path / "run" / "temperatures.csv")
+    assert header["units"]["T_tr"] == "energy" and "cumulative" in header["units"]["collisions"]
+    assert "demo" in header["roughgas"]
+    # The plot names its scale and shows a legend on both panels (checked on the figure itself).
+    from roughgas.plotting import rescaled_temperature_figure
+
+    s = dict(t=result.t, T_tr=result.T_tr, T_rot=result.T_rot, T_tr_eq=1.0, T_rot_eq=0.5, t_c=1.0, label="x")
+    fig = rescaled_temperature_figure([s], title="t", scale_note="$T^{eq}$: MF paper closure",
+                                      steady={"window": (5.0, 10.0), "T_tr": (1.0, 0.01), "T_rot": (0.5, 0.01)})
+    assert all(ax.get_legend() is not None for ax in fig.axes)
+    assert "paper closure" in fig._suptitle.get_text()

@@ -131,3 +131,17 @@ def test_scenes_command_unknown_name_exits_2(capsys):
     assert main(["scenes", "nonexistent"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nonexistent" in err[0]
+
+
+def test_unknown_names_suggest_the_closest():
+    from roughgas import ParameterError
+
+    with pytest.raises(ParameterError) as info:
+        load_scene("dem")
+    msg = str(info.value)
+    assert "did you mean 'demo'" in msg and "paper-fig1" not in msg  # not all 24 names on one line
+    scene = load_scene("demo")
+    with pytest.raises(ParameterError, match="did you mean 'particles.N'"):
+        scene.replace(N=500)
+    with pytest.raises(ParameterError, match="'mu' means 'friction'"):
+        scene.replace(**{"collision.mu": 0.3})

@@ -124,3 +124,47 @@ def test_cli_sweep_writes_tidy_csv_and_heatmap(tmp_path, capsys):
     capsys.readouterr()
     assert main(["sweep", "--rtm", "0:3:4", "--out", str(out)]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--mu", "0:1:5:log"], "log grid needs start, stop > 0"),
+    (["--mu", ","], "no values"),
+    (["--rtm=0:1:0"], ">= 1"),
+    (["--rn", "0.5:1.2:5"], "1.025, 1.2"),
+    (["--rtm", "0:1:x"], "integer"),
+])
+def test_cli_grid_errors_are_specific(argv, words, tmp_path, capsys):
+    from roughgas.cli import main
+
+    assert main(["sweep", *argv, "--out", str(tmp_path / "s.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_huge_grid_is_refused_before_allocating(tmp_path, capsys):
+    from roughgas.cli import main
+
+    # 4e8 points at >= 1100 bytes each is ~410 GiB: refused in one line naming the override,
+    # without building the 3.2 GB meshgrid (the call returns at once).
+    t0 = time.perf_counter()
+    assert main(["sweep", "--rtm=-1:1:20000", "--mu", "0.01:100:20000:log", "--out", str(tmp_path / "s.csv")]) == 2
+    assert time.perf_counter() - t0 < 5.0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "GiB" in err[0] and "--max-memory" in err[0] and "20000 x 20000" in err[0], err
+    # The same request with a limit below the fixed cost is refused through the library too.
+    with pytest.raises(ParameterError, match="GiB given"):
+        S.theory_grid([0.9], [0.0], [1.0], max_memory=1e6)
+
+
+def test_sweep_csv_records_closure_parameters_and_units(tmp_path, capsys):
+    from roughgas.cli import main
+    from roughgas.io import read_csv_header
+
+    out = tmp_path / "s.csv"
+    assert main(["sweep", "--rn", "0.9", "--rtm", "0,0.5", "--mu", "inf", "--phi", "0.2", "--xi0", "2",
+                 "--out", str(out)]) == 0
+    cols, header = read_csv_header(out)
+    assert header["closure"] == "paper" and header["parameters"]["phi"] == 0.2 and header["parameters"]["xi0"] == 2.0
+    assert header["units"]["T_tr_eq"] == "energy" and header["units"]["t_c"] == "time"
+    assert list(cols["rtm"]) == [0.0, 0.5]

@@ -27,7 +27,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
-from ._validate import check_range
+from .parameters import BY_SHORT
 
 __all__ = [
     "CollisionRule",
@@ -62,10 +62,8 @@ class CollisionRule(eqx.Module):
 
 def validate_collision_parameters(r_n, rtm, mu, q):
     """Raise ParameterError naming the first parameter outside its range (concrete values only)."""
-    check_range("normal_restitution (r_n)", r_n, 0.0, 1.0)
-    check_range("max_tangential_restitution (r_t^m)", rtm, -1.0, 1.0)
-    check_range("friction (mu)", mu, 0.0, jnp.inf, high_open=True, allow_inf=True)
-    check_range("inertia_factor (q)", q, 0.0, jnp.inf, low_open=True, high_open=True)
+    for short, value in (("rn", r_n), ("rtm", rtm), ("mu", mu), ("q", q)):
+        BY_SHORT[short].check(value)
 
 
 def _safe_divide(num, den):

@@ -92,6 +92,7 @@ import optax
 
 from ._validate import ParameterError, check_range
 from .meanfield import MeanFieldParams, get_closure, solve, steady_state, temperature_rates
+from .parameters import fields as parameter_fields
 
 __all__ = [
     "PARAMETER_NAMES",
@@ -108,11 +109,13 @@ __all__ = [
     "synthetic_run",
     "steady_states",
     "save_fit_plot",
+    "fit_figure",
 ]
 
 #: Free-parameter names (those of ``roughgas theory``) and the MeanFieldParams field they set.
 PARAMETER_NAMES = ("rtm", "mu", "rn", "xi0", "T0", "Trot0")
-_FIELDS = {"rtm": "max_tangential_restitution", "mu": "friction", "rn": "normal_restitution", "xi0": "driving_amplitude"}
+#: Free physical parameters: short name -> MeanFieldParams field, from roughgas.parameters.
+_FIELDS = parameter_fields("rtm", "mu", "rn", "xi0")
 #: Shared across runs by default (one value for all runs); the others get one value per run.
 SHARED_BY_DEFAULT = ("rtm", "mu")
 #: Natural-coordinate bounds of the bounded parameters.
@@ -259,6 +262,8 @@ def load_run(path) -> tuple[RunData, object]:
         raise ParameterError(f"DATA {str(path)!r} must be a run directory or a .csv file")
     try:
         cols = read_csv(csv)
+    except ParameterError:
+        raise  # read_csv's own message names the file and what is wrong with it
     except ValueError as exc:
         raise ParameterError(f"{csv}: cannot read CSV ({exc})") from None
     missing = [c for c in ("t", "T_tr", "T_rot") if c not in cols]
@@ -716,16 +721,32 @@ class FitResult:
     problem: Problem = dataclasses.field(repr=False, default=None)
 
     def as_dict(self) -> dict:
+        """fit.json's content. ``optimizer`` says whether L-BFGS reached a minimum of chi^2;
+        ``identifiability`` whether that minimum is a point (identified) or a valley along
+        which the data do not distinguish the parameters: the two are separate facts (a
+        converged fit can be unidentified). ``coordinates`` are the natural coordinates theta
+        (labels such as 1/(1+mu)), their standard errors and covariance; entries involving a
+        coordinate with an infinite standard error are inf (diagonal) or null (off-diagonal)."""
+        P = len(self.theta)
+        se = np.sqrt(np.diag(self.covariance)) if P else np.zeros(0)
+        cov = [[None if not math.isfinite(float(self.covariance[i, j])) and i != j else float(self.covariance[i, j])
+                for j in range(P)] for i in range(P)]
         return {
             "estimates": self.estimates,
             "standard_errors": self.standard_errors,
             "loss": self.loss,
             "chi2_per_dof": self.chi2_per_dof,
             "dof": self.dof,
-            "iterations": self.iterations,
-            "converged": self.converged,
-            "stop_reason": self.stop_reason,
-            "gradient_norm": self.gradient_norm,
+            "optimizer": {
+                "method": "optax L-BFGS with zoom line search on chi^2 of log T",
+                "converged": self.converged,
+                "meaning": "converged: a tolerance was met, chi^2 is at a minimum (see identifiability for "
+                           "whether that minimum is a single point)",
+                "stop_reason": self.stop_reason,
+                "iterations": self.iterations,
+                "gradient_norm": self.gradient_norm,
+            },
+            "identifiable": bool(self.identifiability["identifiable"]),
             "identifiability": self.identifiability,
             "at_bounds": self.at_bounds,
             "closure": self.closure,
@@ -736,7 +757,9 @@ class FitResult:
                 "rms_log_residual": self.rms_log_residual,
                 "log_errors": [dict(zip(("sigma_tr", "g_tr", "sigma_rot", "g_rot"), s)) for s in self.sigmas],
             },
-            "coordinates": {"labels": self.labels, "theta": self.theta, "covariance": self.covariance},
+            "coordinates": {"labels": self.problem.layout.coordinate_labels() if self.problem else self.labels,
+                            "parameters": self.labels, "theta": self.theta, "standard_errors": se,
+                            "covariance": cov},
             "integrator": {"method": "RK4", "substeps_per_sample": self.substeps,
                            "max_error_log_T": self.integration_error},
             "wall_s": self.wall_s,
@@ -894,6 +917,13 @@ def fit(
             f_jj = float(J[:, j] @ J[:, j])
             se_theta[j] = math.sqrt(inflation / f_jj) if f_jj > 0 else math.inf
 
+    # One covariance consistent with the standard errors: its diagonal is se_theta^2 (inf along
+    # an unidentified direction, the one-sided Fisher value on a bound); off-diagonal entries of
+    # such coordinates are undefined (nan), never a finite number beside an infinite error.
+    undefined = ~np.isfinite(se_theta) | np.isin(np.arange(P), [j for j in range(P) if j not in interior])
+    cov = np.where(undefined[:, None] | undefined[None, :], np.nan, cov)
+    cov[np.diag_indices(P)] = se_theta**2
+
     estimates, errors = {}, {}
     for j, (name, rr) in enumerate(layout.entries):
         x, sx = float(theta[j]), float(se_theta[j])
@@ -978,9 +1008,10 @@ def steady_states(result: FitResult):
 
 
 
-def save_fit_plot(result: FitResult, path, *, title=None):
-    """PNG of data (dots) against the fitted theory (lines), T_tr and T_rot against t, log scale."""
-    from .plotting import plt, save_and_close
+def fit_figure(result: FitResult, *, title=None):
+    """Figure of data (dots) against the fitted theory (lines), T_tr and T_rot against t, log
+    scale with plain tick labels (0.9, 1, 1.1; never 1.1x10^0)."""
+    from .plotting import plain_log_ticks, plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -988,22 +1019,34 @@ def save_fit_plot(result: FitResult, path, *, title=None):
         c = colors[r % len(colors)]
         label = Path(run.name).name
         axes[0].plot(run.t, run.T_tr, ".", ms=2, color=c, alpha=0.6)
-        axes[0].plot(t, T_tr, "-", color=c, label=f"{label}: <r_t> = {result.r_t_eff[r]:.3f}")
+        axes[0].plot(t, T_tr, "-", color=c, label=f"{label}: $\\langle r_t \\rangle$ = {result.r_t_eff[r]:.3f}")
         m = run.T_rot > 0
-        axes[1].plot(run.t[m], run.T_rot[m], ".", ms=2, color=c, alpha=0.6)
-        axes[1].plot(t[1:], T_rot[1:], "-", color=c)
+        axes[1].plot(run.t[m], run.T_rot[m], ".", ms=2, color=c, alpha=0.6, label=f"{label}: data")
+        axes[1].plot(t[1:], T_rot[1:], "-", color=c, label=f"{label}: MF fit")
     axes[0].set_ylabel(r"$T_{tr}$")
     axes[1].set_ylabel(r"$T_{rot}$")
     for ax in axes:
-        ax.set_xlabel("t")
+        ax.set_xlabel("$t$")
         ax.set_yscale("log")
         ax.grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=7)
+        ax.legend(fontsize=7)
+    fig.canvas.draw()  # the view limits decide which ticks get labels
+    for ax in axes:
+        plain_log_ticks(ax.yaxis)
+    symbols = {"rtm": "$r_t^m$", "mu": "$\\mu$", "rn": "$r_n$", "xi0": "$\\xi_0$"}
     est = ", ".join(
-        f"{k} = {_fmt(v)} +- {_fmt(result.standard_errors[k])}" for k, v in result.estimates.items() if not isinstance(v, list)
+        f"{symbols.get(k, k)} = {_fmt(v)} $\\pm$ {_fmt(result.standard_errors[k])}"
+        for k, v in result.estimates.items() if not isinstance(v, list)
     )
     fig.suptitle(title or f"MF fit ({result.closure} closure): {est}; dots: data, lines: theory", fontsize=9)
-    return save_and_close(fig, path)
+    return fig
+
+
+def save_fit_plot(result: FitResult, path, *, title=None):
+    """PNG of ``fit_figure``, written atomically."""
+    from .plotting import save_and_close
+
+    return save_and_close(fit_figure(result, title=title), path)
 
 
 def _fmt(x):

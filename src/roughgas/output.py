@@ -243,6 +243,74 @@ def theory_steady_states(scene) -> dict:
     return {c: steady_state(params, c).as_dict() for c in theory_closures()}
 
 
+def is_free_cooling(scene) -> bool:
+    """True for a scene without driving (xi0 = 0): it cools for ever, Haff's law, no steady state."""
+    return scene.driving.xi0 == 0.0
+
+
+#: Why meta.json's "steady" is null for a free-cooling run.
+FREE_COOLING_NOTE = ("xi0 = 0 (free cooling): the gas cools without limit (Haff's law, T_tr ~ t^-2), "
+                     "so there is no steady state to average and no driven T^eq; 'theory' holds the "
+                     "homogeneous cooling state of each closure instead")
+
+
+def _meanfield_curves(scene, result: RunResult, samples: int = 400) -> tuple[np.ndarray, dict]:
+    """(ts, closure -> (T_tr, T_rot)): MF curves solved from the run's first sample over the run."""
+    from .meanfield import solve
+
+    params = driven_meanfield_params(scene)
+    t = np.asarray(result.t, dtype=float)
+    ts = np.linspace(0.0, max(float(t[-1] - t[0]), 0.0), samples)
+    T_tr0, T_rot0 = float(np.asarray(result.T_tr)[0]), float(np.asarray(result.T_rot)[0])
+    curves = {}
+    for closure in theory_closures():
+        c = solve(params, ts, T_tr0=T_tr0, T_rot0=max(T_rot0, 0.0), closure=closure)
+        curves[closure] = (np.asarray(c.T_tr), np.asarray(c.T_rot))
+    return ts + t[0], curves
+
+
+def free_cooling_theory(scene, result: RunResult, mf_curves, *, fraction: float = 0.5) -> dict:
+    r"""closure -> the homogeneous cooling state, Haff's law and the run against the MF curve.
+
+    Per closure: ``R_hcs``, ``gamma_hcs``, ``k`` (Haff's coefficient, dT_tr/dt = -k T_tr^{3/2}
+    once T_rot/T_tr = R_hcs), ``t_0`` = 2 / (k sqrt(T_tr(0))) [time] for the run's T_tr(0),
+    ``asymptote`` (T_tr -> 4 / (k^2 t^2)), the MF curve from the run's first sample at the last
+    sample time (``T_tr_end``, ``T_rot_end``) and ``sim_over_theory``: the mean over the run's
+    last ``fraction`` of T_tr,sim(t) / T_tr,MF(t) and of R_sim(t) / R_MF(t), with blocking errors.
+    """
+    from .meanfield import homogeneous_cooling_state
+
+    params = driven_meanfield_params(scene)
+    t = np.asarray(result.t, dtype=float)
+    T_tr = np.asarray(result.T_tr, dtype=float)
+    T_rot = np.asarray(result.T_rot, dtype=float)
+    ts, curves = mf_curves
+    mask = steady_window(t, fraction)
+    out = {}
+    for closure, (mf_tr, mf_rot) in curves.items():
+        hcs = homogeneous_cooling_state(params, closure)
+        # The MF curves are smooth on the 400-point grid: log-linear interpolation errs < 1e-6.
+        tr = np.exp(np.interp(t, ts, np.log(mf_tr)))
+        R_mf = np.interp(t, ts, mf_rot / mf_tr)
+        ratio_tr = blocked_mean((T_tr / tr)[mask])
+        entry = {
+            "R_hcs": hcs["R"],
+            "gamma_hcs": hcs["gamma"],
+            "k": hcs["k"],
+            "t_0": 2.0 / (hcs["k"] * math.sqrt(T_tr[0])) if hcs["k"] > 0 else math.inf,
+            "law": "T_tr(t) = T_tr(0) / (1 + t/t_0)^2 once T_rot/T_tr = R_hcs (Haff)",
+            "asymptote": "T_tr -> 4 / (k^2 t^2)",
+            "T_tr_end": float(mf_tr[-1]),
+            "T_rot_end": float(mf_rot[-1]),
+            "sim_over_theory": {"T_tr": ratio_tr.mean, "T_tr_err": ratio_tr.err},
+        }
+        if np.all(R_mf[mask] > 0):
+            ratio_R = blocked_mean((T_rot / T_tr)[mask] / R_mf[mask])
+            entry["sim_over_theory"].update(R=ratio_R.mean, R_err=ratio_R.err)
+        out[closure] = entry
+    return out
+
+
 def write_run(directory, scene, result: RunResult, *, steady_fraction: float = 0.5) -> dict:
     """Write a run directory and return the meta dictionary written to meta.json.
 
@@ -259,7 +327,12 @@ def write_run(directory, scene, result: RunResult, *, steady_fraction: float = 0
                           engine's remaining scalar facts).
         temperatures.png  T/T^eq against t/t_c: simulation and MF curves solved from the
                           simulation's t = 0 temperatures; both scaled by the "paper" closure's
-                          T^eq and t_c (the "constant" closure when "paper" is absent).
+                          T^eq and t_c (the "constant" closure when "paper" is absent), the
+                          steady window shaded with its mean +- error.
+    Free cooling (xi0 = 0, ``is_free_cooling``): "steady" is null with the reason in
+    "steady_note", "theory" holds each closure's homogeneous cooling state and Haff's law
+    (``free_cooling_theory``), and temperatures.png shows T_tr/T_tr(0) against 1 + t/t_0 with
+    Haff's law and T_rot/T_tr against R_hcs.
     """
     from pathlib import Path
 
@@ -273,54 +346,113 @@ def write_run(directory, scene, result: RunResult, *, steady_fraction: float = 0
     local = result.info.get("observables", {}).get("T_tr_local")
     if local is not None:
         columns["T_tr_local"] = local
-    write_csv_atomic(directory / "temperatures.csv", columns)
+    units = {"t": "time (0 when driving starts)", "T_tr": "energy", "T_rot": "energy",
+             "collisions": "count, cumulative since t = 0 (pairs)"}
+    if local is not None:
+        units["T_tr_local"] = "energy"
+    write_csv_atomic(directory / "temperatures.csv", columns, header={
+        "roughgas": f"{__version__} run of scene {scene.name!r} ({result.info.get('engine', '?')} engine); "
+                    "meta.json beside this file holds the scene and the analysis",
+        "units": units,
+        "note": "temperatures are energies per degree of freedom: T_tr = m <|v - V_cm|^2>/2, T_rot = I <w^2>; "
+                "diameter, mass, k_B = 1 unless the scene says otherwise",
+    })
 
-    steady = measured_steady_state(result, steady_fraction, N=scene.particles.N)
-    if "collision_frequency" in steady:
-        from .meanfield import collision_frequency
-
-        steady["enskog_collision_frequency"] = float(collision_frequency(scene.meanfield_params, steady["T_tr"]))
-    theory = theory_steady_states(scene)
-    for ss in theory.values():
-        ss["sim_over_theory"] = {"T_tr": steady["T_tr"] / ss["T_tr_eq"],
-                                 "R": steady["R"] / ss["R"] if ss["R"] > 0 else math.nan}
+    mf_curves = _meanfield_curves(scene, result)
     info = {k: v for k, v in result.info.items() if k != "observables"}
     meta = {"name": scene.name, "version": __version__}
     meta.update({k: info[k] for k in TOP_LEVEL_KEYS if k in info})
     meta["scene"] = scene.to_dict()
     meta["contact"] = {k: info[k] for k in CONTACT_KEYS if k in info}
-    meta["steady"] = steady
+    meta["columns"] = units
+    if is_free_cooling(scene):
+        meta["steady"] = None
+        meta["steady_note"] = FREE_COOLING_NOTE
+        theory = free_cooling_theory(scene, result, mf_curves, fraction=steady_fraction)
+        meta["theory_kind"] = "free cooling: homogeneous cooling state and Haff's law per closure"
+    else:
+        steady = measured_steady_state(result, steady_fraction, N=scene.particles.N)
+        if "collision_frequency" in steady:
+            from .meanfield import collision_frequency
+
+            steady["enskog_collision_frequency"] = float(collision_frequency(scene.meanfield_params, steady["T_tr"]))
+        theory = theory_steady_states(scene)
+        for ss in theory.values():
+            ss["sim_over_theory"] = {"T_tr": steady["T_tr"] / ss["T_tr_eq"] if 0 < ss["T_tr_eq"] < math.inf else None,
+                                     "R": steady["R"] / ss["R"] if ss["R"] > 0 else None}
+        meta["steady"] = steady
+        meta["theory_kind"] = "driven steady state per closure"
     meta["theory"] = theory
     meta["theory_driving"] = "m xi0^2 (1 - 1/N) (momentum-conserving kicks)"
     meta["info"] = {k: v for k, v in info.items() if np.ndim(v) == 0 and k not in TOP_LEVEL_KEYS and k not in CONTACT_KEYS}
     write_json_atomic(directory / "meta.json", meta)
-    _plot_run(directory / "temperatures.png", scene, result, theory)
+    if is_free_cooling(scene):
+        _plot_free_cooling(directory / "temperatures.png", scene, result, theory, mf_curves)
+    else:
+        _plot_run(directory / "temperatures.png", scene, result, theory, meta["steady"], mf_curves)
     return meta
 
 
-def _plot_run(path, scene, result: RunResult, theory: dict) -> None:
-    from .meanfield import solve
+def reference_closure(theory: dict) -> str:
+    """The closure the plot scales by: "paper", else the first reported."""
+    return "paper" if "paper" in theory else next(iter(theory))
+
+
+def _title(scene) -> str:
+    c, p = scene.collision, scene.particles
+    return (f"{scene.name}: $N$ = {p.N}, $\\phi$ = {p.area_fraction:g}, $r_n$ = {c.normal_restitution:g}, "
+            f"$r_t^m$ = {c.max_tangential_restitution:g}, $\\mu$ = {c.friction:g}, $\\xi_0$ = {scene.driving.xi0:g}")
+
+
+def _plot_run(path, scene, result: RunResult, theory: dict, steady: dict, mf_curves) -> None:
     from .plotting import save_rescaled_temperatures
 
-    ref = theory.get("paper") or theory[next(iter(theory))]
+    ref_name = reference_closure(theory)
+    ref = theory[ref_name]
     scale = dict(T_tr_eq=ref["T_tr_eq"], T_rot_eq=ref["T_rot_eq"], t_c=ref["t_c"])
     t = np.asarray(result.t, dtype=float)
     series = [dict(t=t, T_tr=result.T_tr, T_rot=result.T_rot, label=f"simulation ({result.info.get('engine', '?')})",
                    style=".", **scale)]
     local = result.info.get("observables", {}).get("T_tr_local")
     if local is not None:
-        series.append(dict(t=t, T_tr=local, T_rot=np.full_like(t, np.nan), label="simulation, local T_tr",
+        series.append(dict(t=t, T_tr=local, T_rot=np.full_like(t, np.nan), label="simulation, local $T_{tr}$",
                            style="x", **scale))
-    params = driven_meanfield_params(scene)
-    ts = np.linspace(0.0, max(float(t[-1]), 0.0), 400)
-    T_tr0, T_rot0 = float(np.asarray(result.T_tr)[0]), float(np.asarray(result.T_rot)[0])
-    for closure in theory:
-        curves = solve(params, ts, T_tr0=T_tr0, T_rot0=max(T_rot0, 0.0), closure=closure)
-        series.append(dict(t=ts, T_tr=np.asarray(curves.T_tr), T_rot=np.asarray(curves.T_rot),
-                           label=f"MF ({closure})", style="-", **scale))
-    c = scene.collision
+    ts, curves = mf_curves
+    for closure, (T_tr, T_rot) in curves.items():
+        series.append(dict(t=ts, T_tr=T_tr, T_rot=T_rot, label=f"MF ({closure})", style="-", **scale))
+    steady_band = {"window": steady["window"], "T_tr": (steady["T_tr"], steady["T_tr_err"]),
+                   "T_rot": (steady["T_rot"], steady["T_rot_err"])}
     save_rescaled_temperatures(
-        path, series,
-        title=(f"{scene.name}: N={scene.particles.N}, phi={scene.particles.area_fraction:g}, r_n={c.normal_restitution:g}, "
-               f"r_t^m={c.max_tangential_restitution:g}, mu={c.friction:g}"),
+        path, series, title=_title(scene), steady=steady_band,
+        scale_note=(f"$T^{{eq}}$, $t_c$: MF {ref_name} closure, $T_{{tr}}^{{eq}}$ = {ref['T_tr_eq']:.4g}, "
+                    f"$T_{{rot}}^{{eq}}$ = {ref['T_rot_eq']:.4g}, $t_c$ = {ref['t_c']:.4g}"),
     )
+
+
+def _plot_free_cooling(path, scene, result: RunResult, theory: dict, mf_curves) -> None:
+    from .plotting import save_free_cooling
+
+    ref_name = reference_closure(theory)
+    save_free_cooling(path, result, mf_curves, theory, ref_name, title=_title(scene),
+                      engine=result.info.get("engine", "?"))
+
+
+def summary_lines(directory, meta: dict) -> list[str]:
+    """What ``roughgas simulate`` prints after writing a run directory (one string per line)."""
+    lines = [f"wrote {directory}/temperatures.csv, meta.json, temperatures.png (wall {meta.get('wall_s', math.nan):.1f} s)"]
+    s = meta["steady"]
+    if s is None:
+        lines.append(f"  no steady state: {meta['steady_note']}")
+        for closure, hc in meta["theory"].items():
+            r = hc["sim_over_theory"]
+            lines.append(f"  MF ({closure}): R_hcs = {hc['R_hcs']:.4g}, Haff t_0 = {hc['t_0']:.4g}; "
+                         f"T_tr sim/MF over the last half = {r['T_tr']:.4g} +- {r['T_tr_err']:.2g}")
+        return lines
+    lines.append(f"  steady T_tr = {s['T_tr']:.5g} +- {s['T_tr_err']:.2g}, T_rot = {s['T_rot']:.5g} +- {s['T_rot_err']:.2g}, "
+                 f"R = {s['R']:.4g} +- {s['R_err']:.2g}  (t >= {s['window'][0]:g})")
+    if not s["reliable"]:
+        lines.append("  (the window is short against the correlation time: the errors are rough, likely low; "
+                     "a longer --duration gives reliable ones)")
+    for closure, ss in meta["theory"].items():
+        lines.append(f"  MF ({closure}): T_tr_eq = {ss['T_tr_eq']:.5g}, R = {ss['R']:.4g}, t_c = {ss['t_c']:.4g}")
+    return lines

@@ -31,17 +31,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._memory import check_memory
 from ._validate import ParameterError, check_range
 from .meanfield import MeanFieldParams, get_closure, solve, steady_state
+from .parameters import BY_SHORT
+from .parameters import fields as parameter_fields
 
-__all__ = ["STEADY_COLUMNS", "theory_grid", "parse_grid", "simulate_batch", "save_heatmap", "trace_counts"]
+__all__ = ["STEADY_COLUMNS", "grid_memory", "theory_grid", "parse_grid", "simulate_batch", "save_heatmap", "trace_counts"]
 
 #: Steady-state quantities returned by ``theory_grid`` (see SteadyState for units).
 STEADY_COLUMNS = ("r_t_eff", "R", "gamma", "T_tr_eq", "T_rot_eq", "t_c", "slow_rate", "fast_rate")
 
-_FIELDS = {"rn": "normal_restitution", "rtm": "max_tangential_restitution", "mu": "friction",
-           "phi": "area_fraction", "xi0": "driving_amplitude", "diameter": "diameter", "mass": "mass",
-           "q": "inertia_factor"}
+#: short name -> MeanFieldParams field (the one parameter table, roughgas.parameters).
+_FIELDS = parameter_fields()
 
 _TRACES = {"steady": 0, "curves": 0}
 
@@ -51,27 +53,58 @@ def trace_counts() -> dict:
     return dict(_TRACES)
 
 
-def parse_grid(text: str, name: str) -> np.ndarray:
-    """Values from 'a,b,c' (numbers or inf) or 'start:stop:num' or 'start:stop:num:log'."""
-    text = text.strip()
+_GRID_FORMS = "a list 'a,b,c' (numbers or inf), a range 'start:stop:num' or 'start:stop:num:log', or both ('0.1:10:5:log,inf')"
+
+
+def _parse_range(part: str, flag: str, text: str) -> np.ndarray:
+    fields = part.split(":")
+    if len(fields) not in (3, 4) or (len(fields) == 4 and fields[3].strip() != "log"):
+        raise ParameterError(f"{flag} {text!r}: {part!r} is not a range 'start:stop:num' or 'start:stop:num:log'")
     try:
-        if ":" in text:
-            parts = text.split(":")
-            if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3] != "log"):
-                raise ValueError
-            a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
-            if n < 1:
-                raise ValueError
-            if len(parts) == 4:
-                if a <= 0 or b <= 0:
-                    raise ParameterError(f"--{name} {text!r}: a log grid needs start, stop > 0")
-                return np.logspace(math.log10(a), math.log10(b), n)
-            return np.linspace(a, b, n)
-        return np.array([float(x) for x in text.split(",") if x.strip()])
+        a, b = float(fields[0]), float(fields[1])
     except ValueError:
-        raise ParameterError(
-            f"--{name} {text!r}: expected a list 'a,b,c' or a range 'start:stop:num' or 'start:stop:num:log'"
-        ) from None
+        raise ParameterError(f"{flag} {text!r}: start and stop of {part!r} must be numbers") from None
+    try:
+        n = int(fields[2])
+    except ValueError:
+        raise ParameterError(f"{flag} {text!r}: the count of {part!r} must be an integer >= 1") from None
+    if n < 1:
+        raise ParameterError(f"{flag} {text!r}: the count of {part!r} is {n}; it must be >= 1")
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ParameterError(f"{flag} {text!r}: start and stop of {part!r} must be finite (add ',inf' for infinity)")
+    if len(fields) == 4:
+        if a <= 0 or b <= 0:
+            raise ParameterError(f"{flag} {text!r}: a log grid needs start, stop > 0 (got {a:g}, {b:g})")
+        return np.logspace(math.log10(a), math.log10(b), n)
+    return np.linspace(a, b, n)
+
+
+def parse_grid(text: str, name: str) -> np.ndarray:
+    """Grid values from a comma-separated mix of numbers (inf allowed) and ranges
+    'start:stop:num' (linear) or 'start:stop:num:log' (geometric), in the order given.
+
+    ``name`` is the parameter's short name (``rn``, ``rtm``, ``mu``): messages name the flag
+    ``--name``, and the values are checked against its range (``roughgas.parameters``), the
+    message listing the values outside it. Raises ParameterError.
+    """
+    flag = f"--{name}"
+    out = []
+    for part in (x.strip() for x in str(text).split(",")):
+        if not part:
+            continue
+        if ":" in part:
+            out.append(_parse_range(part, flag, text))
+            continue
+        try:
+            out.append(np.array([float(part)]))
+        except ValueError:
+            raise ParameterError(f"{flag} {text!r}: {part!r} is not a number; expected {_GRID_FORMS}") from None
+    if not out:
+        raise ParameterError(f"{flag} {text!r}: no values; expected {_GRID_FORMS}")
+    values = np.concatenate(out)
+    if name in BY_SHORT:
+        BY_SHORT[name].check_values(values, flag)
+    return values
 
 
 def _mesh(n_devices=None):
@@ -106,6 +139,21 @@ def _curves_batch(params, closure, ts, T_tr0, T_rot0):
     return c.T_tr, c.T_rot
 
 
+#: Memory of ``theory_grid`` and the sweep CLI (tidy CSV and heat map included), measured as
+#: peak RSS on this package's CPU build (tests/test_sweep.py checks the guard, the numbers come
+#: from grids of 1e4, 2e5 and 1e6 points: 306, 469, 1273 MiB; curves with 51 samples at 1e4 and
+#: 4e4 points: 447, 487 MiB): a fixed start-up and compile cost, bytes per point, bytes per
+#: point and curve sample. Rounded up by ~10%.
+MEMORY_FIXED = 450 * 2**20
+MEMORY_PER_POINT = 1100
+MEMORY_PER_SAMPLE = 40
+
+
+def grid_memory(points: int, samples: int = 0) -> float:
+    """Estimated peak memory [bytes] of a sweep of ``points`` grid points (``samples`` curve samples each)."""
+    return MEMORY_FIXED + points * (MEMORY_PER_POINT + samples * MEMORY_PER_SAMPLE)
+
+
 def theory_grid(
     normal_restitution,
     max_tangential_restitution,
@@ -117,6 +165,7 @@ def theory_grid(
     T_tr0=1.0,
     T_rot0=0.0,
     n_devices: int | None = None,
+    max_memory: float | None = None,
 ) -> dict:
     """MF steady state (and curves) on the grid r_n x r_t^m x mu.
 
@@ -129,6 +178,8 @@ def theory_grid(
         ts: optional sample times [time] (1D, from 0): curves T_tr(t), T_rot(t) are added with
             shape grid + (len(ts),), started at T_tr0, T_rot0.
         n_devices: use the first n devices (default all visible).
+        max_memory: refuse (ParameterError) grids whose estimated memory (``grid_memory``)
+            exceeds this many bytes; default the available memory.
     Returns a dict of numpy arrays: "rn", "rtm", "mu" (broadcast to the grid shape), the
     STEADY_COLUMNS, optionally "T_tr", "T_rot", "t", and "devices", "wall_s".
     """
@@ -136,6 +187,12 @@ def theory_grid(
     for a, nm in zip(axes, ("normal_restitution", "max_tangential_restitution", "friction")):
         if a.ndim != 1 or a.size == 0:
             raise ParameterError(f"{nm}: expected a non-empty 1D list of values")
+    points = math.prod(a.size for a in axes)
+    samples = 0 if ts is None else int(np.size(ts))
+    check_memory(grid_memory(points, samples),
+                 f"sweep grid {' x '.join(str(a.size) for a in axes)} = {points:.3g} points"
+                 + (f" with {samples} curve samples" if samples else ""),
+                 limit=max_memory, override="--max-memory GIB (max_memory bytes)")
     grid = np.meshgrid(*axes, indexing="ij")
     shape = grid[0].shape
     flat = [g.ravel() for g in grid]

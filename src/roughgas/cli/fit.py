@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 HELP = """Fit mean-field (MF) parameters to temperature curves by gradient descent (optax L-BFGS) on
@@ -24,7 +25,8 @@ def register(sub) -> None:
                    help=f"comma-separated free parameters from {','.join(PARAMETER_NAMES)} (default rtm,mu)")
     p.add_argument("--shared", help="comma-separated free parameters shared by all runs (default: rtm,mu if free)")
     p.add_argument("--closure", default="paper", choices=closure_names(), help="MF closure (default paper)")
-    p.add_argument("--out", required=True, help="output JSON file (the plot goes beside it, suffix .png)")
+    p.add_argument("--out", required=True, help="output JSON file (fit.json)")
+    p.add_argument("--plot", help="plot of data against the fitted theory (default: --out with suffix .png)")
     p.add_argument("--steady-from", type=float, default=0.5,
                    help="fraction of each run after which it is steady, for the error estimate (default 0.5)")
     p.add_argument("--max-iter", type=int, default=500, help="L-BFGS iteration limit (default 500)")
@@ -32,30 +34,81 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def plot_path(args):
+    """The plot file: --plot, else --out with suffix .png (None with --no-plot); refuses to
+    let the plot and the JSON be one file (``--out f.png`` would overwrite the plot)."""
+    from ..io import distinct_paths
+
+    if args.no_plot:
+        return None
+    plot = Path(args.plot) if args.plot else Path(args.out).with_suffix(".png")
+    distinct_paths(**{"--out": args.out, "--plot" if args.plot else "the plot (--out with suffix .png)": plot})
+    return plot
+
+
+def scene_record(data, scene) -> dict:
+    """{"name", "file"} of the scene a DATA argument was fitted with (not the directory name)."""
+    import json
+
+    path = Path(data)
+    if path.is_dir():
+        meta = path / "meta.json"
+        name = json.loads(meta.read_text()).get("name", scene.name)
+        return {"name": name, "file": str(meta)}
+    return {"name": scene.name, "file": str(path.with_suffix(".toml"))}
+
+
+def hint(result) -> str | None:
+    """Why standard errors are inf and what would identify the parameters (None if identified)."""
+    verdict = result.identifiability
+    if verdict["identifiable"]:
+        return None
+    lines = []
+    if any("constant <r_t>" in u["description"] for u in verdict["unidentified"]):
+        rt = ", ".join(f"{v:.4g} +- {e:.2g}" for v, e in zip(result.r_t_eff, result.r_t_eff_se))
+        lines.append(f"why +- inf: with the {result.closure} closure a run at one r_n determines only the effective "
+                     f"<r_t> (here {rt}): its rates depend on r_t^m and mu only through <r_t>")
+        lines.append("to identify both: --closure coulomb (per-collision Coulomb r_t), or fit runs at several "
+                     "r_n jointly (DATA... with different normal_restitution)")
+    else:
+        lines.append("why +- inf: the data do not constrain the direction(s) above; fix one of them (--free) "
+                     "or add runs that vary it")
+    return "\n".join("  " + ln for ln in lines)
+
+
 def run(args) -> int:
     from .. import fit as F
-    from ..io import write_json_atomic
+    from ..io import check_output_path, write_json_atomic
 
+    out = check_output_path(args.out, "--out")
+    plot = plot_path(args)
+    if plot is not None:
+        check_output_path(plot, "--plot")
     loaded = [F.load_run(d) for d in args.data]
     runs = [r for r, _ in loaded]
     shared = None if args.shared is None else [s.strip() for s in args.shared.split(",") if s.strip()]
     result = F.fit(runs, args.free, args.closure, shared=shared, steady_from=args.steady_from, max_iter=args.max_iter)
-    out = Path(args.out)
     doc = result.as_dict()
     doc["data"] = [str(d) for d in args.data]
-    doc["scenes"] = [scene.name for _, scene in loaded]
+    doc["scenes"] = [scene_record(d, scene) for d, (_, scene) in zip(args.data, loaded)]
     doc["steady_states"] = F.steady_states(result)
-    if not args.no_plot:
-        plot = out.with_suffix(".png")
+    if plot is not None:
         F.save_fit_plot(result, plot)
         doc["plot"] = str(plot)
     write_json_atomic(out, doc)
-    est = ", ".join(f"{k} = {F._fmt(v) if not isinstance(v, list) else v}" for k, v in result.estimates.items())
-    se = ", ".join(f"{k} = {F._fmt(v) if not isinstance(v, list) else v}" for k, v in result.standard_errors.items())
-    print(f"fit ({result.closure}): {est}")
-    print(f"  standard errors: {se}")
-    print(f"  chi^2 = {result.loss:.6g} (per dof {result.chi2_per_dof:.4g}), {result.iterations} iterations, "
-          f"stopped on {result.stop_reason}")
+
+    def show(name):
+        v, e = result.estimates[name], result.standard_errors[name]
+        if isinstance(v, list):
+            return f"{name} = [" + ", ".join(f"{F._fmt(a)} +- {F._fmt(b)}" for a, b in zip(v, e)) + "]"
+        return f"{name} = {F._fmt(v)} +- {F._fmt(e)}" + (" (unidentified)" if math.isinf(e) else "")
+
+    print(f"fit ({result.closure}): " + ", ".join(show(k) for k in result.estimates))
+    print(f"  chi^2 = {result.loss:.6g} (per dof {result.chi2_per_dof:.4g}); optimiser: {result.iterations} iterations, "
+          f"{'converged' if result.converged else 'not converged'} ({result.stop_reason})")
     print(f"  {result.identifiability['summary']}")
-    print(f"  wrote {out}" + (f" and {doc['plot']}" if "plot" in doc else ""))
+    why = hint(result)
+    if why:
+        print(why)
+    print(f"  wrote {out}" + (f" and {plot}" if plot is not None else ""))
     return 0

@@ -63,20 +63,13 @@ def scene_with_overrides(args):
 
 
 def run(args) -> int:
-    from ..output import write_run
+    from ..io import check_output_path
+    from ..output import summary_lines, write_run
 
+    check_output_path(args.out, "--out", directory=True)  # before compiling anything
     scene = scene_with_overrides(args)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     result = engine_run(args.engine)(scene, progress=progress, checkpoint_dir=args.out, resume=args.resume)
     meta = write_run(args.out, scene, result)
-    s = meta["steady"]
-    print(f"wrote {args.out}/temperatures.csv, meta.json, temperatures.png "
-          f"(wall {meta.get('wall_s', float('nan')):.1f} s)")
-    print(f"  steady T_tr = {s['T_tr']:.5g} +- {s['T_tr_err']:.2g}, T_rot = {s['T_rot']:.5g} +- {s['T_rot_err']:.2g}, "
-          f"R = {s['R']:.4g} +- {s['R_err']:.2g}  (t >= {s['window'][0]:g})")
-    if not s["reliable"]:
-        print("  (the window is short against the correlation time: the errors are rough, likely low; "
-              "a longer --duration gives reliable ones)")
-    for closure, ss in meta["theory"].items():
-        print(f"  MF ({closure}): T_tr_eq = {ss['T_tr_eq']:.5g}, R = {ss['R']:.4g}, t_c = {ss['t_c']:.4g}")
+    print("\n".join(summary_lines(args.out, meta)))
     return 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 
 import numpy as np
@@ -13,32 +14,26 @@ Units: diameter sigma = 1 and mass m = 1 unless given, k_B = 1; temperatures are
 degree of freedom, xi0 in velocity/sqrt(time), times in the same time unit (sigma sqrt(m/T) for T = 1)."""
 
 
-def add_physics_arguments(p) -> None:
-    """The MF parameters, shared by the theory, fit and sweep subcommands."""
+def add_physics_arguments(p, skip=()) -> None:
+    """The MF parameters as flags --rn --rtm --mu --phi --xi0 --diameter --mass --q, from the
+    one parameter table (roughgas.parameters: names, ranges, units, defaults); ``skip``: short
+    names another command defines its own way (sweep's grids)."""
+    from ..parameters import PARAMETERS
+
     g = p.add_argument_group("physical parameters")
-    g.add_argument("--rn", type=float, default=0.95, help="normal restitution r_n in [0, 1] (default 0.95)")
-    g.add_argument("--rtm", type=float, default=0.4, help="maximum tangential restitution r_t^m in [-1, 1] (default 0.4)")
-    g.add_argument("--mu", type=float_or_inf, default=0.5, help="Coulomb friction mu >= 0, 'inf' allowed (default 0.5)")
-    g.add_argument("--phi", type=float, default=0.34, help="area fraction in (0, 0.9069) (default 0.34)")
-    g.add_argument("--xi0", type=float, default=1.0, help="driving amplitude xi0 >= 0 [velocity/sqrt(time)] (default 1)")
-    g.add_argument("--diameter", type=float, default=1.0, help="particle diameter sigma [length] (default 1)")
-    g.add_argument("--mass", type=float, default=1.0, help="particle mass m (default 1)")
-    g.add_argument("--q", type=float, default=0.4, help="inertia factor I/(m a^2) (default 2/5, solid sphere)")
+    for par in PARAMETERS:
+        if par.short in skip:
+            continue
+        g.add_argument(f"--{par.short}", type=float_or_inf if par.allow_inf else float, default=par.default,
+                       help=par.help())
 
 
 def params_from_args(args):
+    """MeanFieldParams from the flags of ``add_physics_arguments`` (validated by its construction)."""
     from ..meanfield import MeanFieldParams
+    from ..parameters import PARAMETERS
 
-    return MeanFieldParams(
-        normal_restitution=args.rn,
-        max_tangential_restitution=args.rtm,
-        friction=args.mu,
-        area_fraction=args.phi,
-        driving_amplitude=args.xi0,
-        diameter=args.diameter,
-        mass=args.mass,
-        inertia_factor=args.q,
-    )
+    return MeanFieldParams(**{par.name: getattr(args, par.short) for par in PARAMETERS})
 
 
 def register(sub) -> None:
@@ -61,24 +56,37 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def check_times(t_end, samples, flag="--t-end") -> None:
+    """--t-end must be a finite time > 0 and --samples >= 2 (ParameterError naming the flag)."""
+    from .._validate import ParameterError
+
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ParameterError(f"{flag} = {t_end:g} must be a finite time > 0 (allowed range (0, inf))")
+    if samples < 2:
+        raise ParameterError(f"--samples = {samples} must be >= 2")
+
+
 def run(args) -> int:
+    from .. import __version__
     from .. import meanfield as mf
     from .._validate import ParameterError
-    from ..io import to_json, write_csv_atomic
+    from ..io import check_output_path, distinct_paths, to_json, write_csv_atomic
+    from ..parameters import PARAMETERS
 
     params = params_from_args(args)
+    if (args.out or args.plot) and args.t_end is None:
+        raise ParameterError("--out and --plot need --t-end (the end time of the integration)")
+    for flag, path in (("--out", args.out), ("--plot", args.plot)):
+        if path:
+            check_output_path(path, flag)
+    distinct_paths(**{"--out": args.out, "--plot": args.plot})
+    if args.t_end is not None:
+        check_times(args.t_end, args.samples)
     ss = mf.steady_state(params, args.closure)
     result = ss.as_dict()
     result["closure"] = args.closure
-    result["params"] = {"rn": args.rn, "rtm": args.rtm, "mu": args.mu, "phi": args.phi, "xi0": args.xi0,
-                        "diameter": args.diameter, "mass": args.mass, "q": args.q}
-    if (args.out or args.plot) and args.t_end is None:
-        raise ParameterError("--out and --plot need --t-end (the end time of the integration)")
+    result["params"] = {par.short: getattr(args, par.short) for par in PARAMETERS}
     if args.t_end is not None:
-        if not args.t_end > 0:
-            raise ParameterError(f"--t-end = {args.t_end:g} must be > 0")
-        if args.samples < 2:
-            raise ParameterError(f"--samples = {args.samples} must be >= 2")
         if args.plot and not (0 < float(ss.T_tr_eq) < np.inf):
             # T/T^eq against t/t_c is undefined without a finite steady state (it drew an
             # empty figure): say so instead of writing a blank plot.
@@ -89,7 +97,14 @@ def run(args) -> int:
         ts = np.linspace(0.0, args.t_end, args.samples)
         curves = mf.solve(params, ts, T_tr0=args.T0, T_rot0=args.Trot0, closure=args.closure)
         if args.out:
-            write_csv_atomic(args.out, {"t": ts, "T_tr": curves.T_tr, "T_rot": curves.T_rot})
+            write_csv_atomic(args.out, {"t": ts, "T_tr": curves.T_tr, "T_rot": curves.T_rot}, header={
+                "roughgas": f"{__version__} theory: mean-field curves T_tr(t), T_rot(t) from t = 0",
+                "units": {"t": "time", "T_tr": "energy", "T_rot": "energy"},
+                "note": "diameter, mass, k_B = 1 unless given; temperatures are energies per degree of freedom",
+                "closure": args.closure,
+                "parameters": dict(result["params"], T0=args.T0, Trot0=args.Trot0),
+                "steady_state": ss.as_dict(),
+            })
             result["curves"] = args.out
         if args.plot:
             from ..plotting import save_rescaled_temperatures
@@ -98,7 +113,10 @@ def run(args) -> int:
                 args.plot,
                 [dict(t=ts, T_tr=curves.T_tr, T_rot=curves.T_rot, T_tr_eq=ss.T_tr_eq, T_rot_eq=ss.T_rot_eq,
                       t_c=ss.t_c, label=f"MF ({args.closure})")],
-                title=f"r_n={args.rn:g}, r_t^m={args.rtm:g}, mu={args.mu:g}, phi={args.phi:g}",
+                title=(f"$r_n$ = {args.rn:g}, $r_t^m$ = {args.rtm:g}, $\\mu$ = {args.mu:g}, $\\phi$ = {args.phi:g}, "
+                       f"$\\xi_0$ = {args.xi0:g}"),
+                scale_note=(f"$T^{{eq}}$, $t_c$: MF {args.closure} closure, $T_{{tr}}^{{eq}}$ = {float(ss.T_tr_eq):.4g}, "
+                            f"$t_c$ = {float(ss.t_c):.4g}"),
             )
             result["plot"] = args.plot
     if args.json:

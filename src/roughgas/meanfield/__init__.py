@@ -9,6 +9,7 @@ Public namespace (curated; implementation in private modules):
         printed_gamma, two_dimensional_gamma                                     (_steady)
     solve, solve_batch (N sets, stiffness-sorted vmapped chunks), TemperatureCurves (_solve)
     CoulombClosure ("coulomb"): Gaussian averages with per-collision Coulomb r_t  (_coulomb)
+    homogeneous_cooling_state, haff_temperature: free cooling, Haff's law        (_cooling)
 """
 
 from ._params import MAX_AREA_FRACTION, MeanFieldParams, collision_frequency, pair_correlation, rate_prefactor
@@ -33,6 +34,7 @@ from ._steady import (
 )
 from ._solve import TemperatureCurves, solve, solve_batch
 from ._coulomb import CoulombClosure  # registers "coulomb"
+from ._cooling import haff_temperature, homogeneous_cooling_state
 
 __all__ = [
     "MAX_AREA_FRACTION",
@@ -58,5 +60,7 @@ __all__ = [
     "TemperatureCurves",
     "solve",
     "solve_batch",
+    "homogeneous_cooling_state",
+    "haff_temperature",
     "CoulombClosure",
 ]

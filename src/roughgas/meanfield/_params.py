@@ -18,11 +18,10 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._validate import check_range
+from ..parameters import BY_SHORT
 from ..collision import CollisionRule, validate_collision_parameters
 
-#: Densest packing of equal discs, pi / (2 sqrt 3).
-MAX_AREA_FRACTION = float(jnp.pi / (2.0 * jnp.sqrt(3.0)))
+from ..parameters import MAX_AREA_FRACTION  # noqa: E402,F401  (densest packing of discs, re-exported)
 
 
 class MeanFieldParams(eqx.Module):
@@ -56,10 +55,8 @@ class MeanFieldParams(eqx.Module):
         validate_collision_parameters(
             self.normal_restitution, self.max_tangential_restitution, self.friction, self.inertia_factor
         )
-        check_range("area_fraction (phi)", self.area_fraction, 0.0, MAX_AREA_FRACTION, low_open=True, high_open=True)
-        check_range("driving_amplitude (xi0)", self.driving_amplitude, 0.0, jnp.inf, high_open=True)
-        check_range("diameter", self.diameter, 0.0, jnp.inf, low_open=True, high_open=True)
-        check_range("mass", self.mass, 0.0, jnp.inf, low_open=True, high_open=True)
+        for short in ("phi", "xi0", "diameter", "mass"):
+            BY_SHORT[short].check(getattr(self, BY_SHORT[short].name))
 
     def broadcast(self) -> "MeanFieldParams":
         """All fields broadcast to one common shape (so ``jax.vmap`` can map every field)."""

@@ -25,8 +25,14 @@ from importlib import resources
 from pathlib import Path
 
 from .._validate import ParameterError, check_range
+from ..parameters import BY_NAME, MAX_AREA_FRACTION
 
-MAX_AREA_FRACTION = math.pi / (2.0 * math.sqrt(3.0))
+
+def _physical(name: str, doc: str = "") -> dict:
+    """The scene check of a physical parameter: its range from ``roughgas.parameters``."""
+    p = BY_NAME[name]
+    return _num(p.low, p.high, lo_open=p.low_open, hi_open=p.high_open, inf=p.allow_inf,
+                doc=doc or f"{p.doc} [{p.unit}]")
 
 
 def _num(lo=-math.inf, hi=math.inf, *, lo_open=False, hi_open=False, inf=False, integer=False, optional=False, doc=""):
@@ -43,10 +49,10 @@ class Particles:
 
     _checks = {
         "N": _num(2, math.inf, integer=True, doc="number of particles"),
-        "area_fraction": _num(0.0, MAX_AREA_FRACTION, lo_open=True, hi_open=True, doc="N pi a^2 / L^2"),
-        "diameter": _num(0.0, math.inf, lo_open=True, hi_open=True),
-        "mass": _num(0.0, math.inf, lo_open=True, hi_open=True),
-        "inertia_factor": _num(0.0, math.inf, lo_open=True, hi_open=True, doc="q = I / (m a^2)"),
+        "area_fraction": _physical("area_fraction"),
+        "diameter": _physical("diameter"),
+        "mass": _physical("mass"),
+        "inertia_factor": _physical("inertia_factor"),
     }
 
     @property
@@ -62,9 +68,9 @@ class Collision:
     friction: float = math.inf
 
     _checks = {
-        "normal_restitution": _num(0.0, 1.0),
-        "max_tangential_restitution": _num(-1.0, 1.0),
-        "friction": _num(0.0, math.inf, hi_open=True, inf=True),
+        "normal_restitution": _physical("normal_restitution"),
+        "max_tangential_restitution": _physical("max_tangential_restitution"),
+        "friction": _physical("friction"),
     }
 
 
@@ -72,7 +78,7 @@ class Collision:
 class Driving:
     xi0: float = 1.0
 
-    _checks = {"xi0": _num(0.0, math.inf, hi_open=True, doc="velocity / sqrt(time)")}
+    _checks = {"xi0": _physical("driving_amplitude")}
 
 
 @dataclass(frozen=True)
@@ -136,7 +142,7 @@ class Scene:
         for dotted, value in overrides.items():
             section, _, key = dotted.partition(".")
             if section not in SECTIONS or not key:
-                raise ParameterError(f"unknown scene key {dotted!r}")
+                raise ParameterError(f"unknown scene key {dotted!r}{_suggest_key(dotted)}")
             data.setdefault(section, {})[key] = value
         return scene_from_dict(data, name=self.name)
 
@@ -168,6 +174,22 @@ class Scene:
             mass=p.mass,
             inertia_factor=p.inertia_factor,
         )
+
+
+def _suggest_key(key: str) -> str:
+    """'; did you mean 'particles.N'?' for a key given without (or with a wrong) section."""
+    import difflib
+
+    dotted = [f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in dataclasses.fields(cls)]
+    bare = key.rpartition(".")[2]
+    exact = [d for d in dotted if d.rpartition(".")[2] == bare]
+    close = exact or difflib.get_close_matches(key, dotted, n=3, cutoff=0.6) or difflib.get_close_matches(
+        bare, [d.rpartition(".")[2] for d in dotted], n=1)
+    if close and "." not in close[0]:
+        close = [d for d in dotted if d.endswith("." + close[0])]
+    if not close:
+        return "; keys are 'section.key' with sections " + ", ".join(SECTIONS)
+    return "; did you mean " + " or ".join(repr(c) for c in close) + "?"
 
 
 def _toml_value(v) -> str:
@@ -209,7 +231,15 @@ def scene_from_dict(data: dict, name: str = "scene") -> Scene:
         fields = {f.name: f for f in dataclasses.fields(cls)}
         bad = set(values) - set(fields)
         if bad:
-            raise ParameterError(f"unknown key(s) {sorted(bad)} in [{section}]; allowed: {sorted(fields)}")
+            import difflib
+
+            from ..parameters import BY_SHORT
+
+            means = [f"{k!r} means {BY_SHORT[k].name!r}" for k in sorted(bad) if k in BY_SHORT]
+            means += [f"{k!r}: did you mean {c[0]!r}?" for k in sorted(bad) if k not in BY_SHORT
+                      for c in [difflib.get_close_matches(k, list(fields), n=1)] if c]
+            raise ParameterError(f"unknown key(s) {sorted(bad)} in [{section}]; allowed: {sorted(fields)}"
+                                 + (f" ({'; '.join(means)})" if means else ""))
         missing = [f.name for f in fields.values() if f.default is dataclasses.MISSING and f.name not in values]
         if missing:
             raise ParameterError(f"[{section}] is missing required key(s) {missing}")
@@ -254,7 +284,13 @@ def load_scene(name_or_path) -> Scene:
         return scene_from_toml(path.read_text(), name=path.stem)
     res = _packaged() / f"{name_or_path}.toml"
     if not res.is_file():
-        raise ParameterError(f"no scene named {str(name_or_path)!r}; `roughgas scenes` lists: {', '.join(list_scenes())}")
+        import difflib
+
+        names = list_scenes()
+        close = difflib.get_close_matches(str(name_or_path), names, n=3, cutoff=0.5)
+        hint = ("did you mean " + " or ".join(repr(c) for c in close) + "? ") if close else ""
+        raise ParameterError(f"no scene named {str(name_or_path)!r} (nor a file of that name); {hint}"
+                             f"`roughgas scenes` lists all {len(names)}")
     return scene_from_toml(res.read_text(), name=str(name_or_path))
 
 
