@@ -20,6 +20,7 @@ import jax.numpy as jnp
 
 from ..parameters import BY_SHORT
 from ..collision import CollisionRule, validate_collision_parameters
+from ._format import values_repr
 
 from ..parameters import MAX_AREA_FRACTION  # noqa: E402,F401  (densest packing of discs, re-exported)
 
@@ -57,6 +58,9 @@ class MeanFieldParams(eqx.Module):
         )
         for short in ("phi", "xi0", "diameter", "mass"):
             BY_SHORT[short].check(getattr(self, BY_SHORT[short].name))
+
+    def __repr__(self) -> str:
+        return values_repr(self)
 
     def broadcast(self) -> "MeanFieldParams":
         """All fields broadcast to one common shape (so ``jax.vmap`` can map every field)."""
