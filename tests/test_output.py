@@ -10,11 +10,13 @@ from scipy.signal import lfilter
 from roughgas import meanfield as mf
 from roughgas.io import read_csv
 from roughgas.output import (
+    RELIABLE_SPAN,
     RunResult,
     autocorrelation_time,
     blocked_mean,
     blocked_ratio,
     driven_meanfield_params,
+    measured_steady_state,
     write_run,
 )
 from roughgas.scenes import load_scene
@@ -146,16 +148,16 @@ def test_write_run_files(tmp_path):
     s = on_disk["steady"]
     assert abs(s["T_tr"] - float(ss.T_tr_eq)) < 5 * s["T_tr_err"] + 1e-3
     assert s["window"][0] == pytest.approx(scene.protocol.duration / 2)
-    # 100 pair collisions per sample interval 0.05, each counting for two particles
-    assert s["collision_frequency"] == pytest.approx(2 * 100.0 / (scene.particles.N * 0.05))
+    # 100 pair collisions per sample interval duration/200, each counting for two particles
+    assert s["collision_frequency"] == pytest.approx(2 * 100.0 / (scene.particles.N * scene.protocol.duration / 200))
     png = (tmp_path / "run" / "temperatures.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert meta["steady"]["T_tr"] == s["T_tr"]
 
 
 def _constant_rt_cooling(r_n, r_t, phi, q=0.4):
-    """Homogeneous cooling of the constant-r_t theory in closed form (docs/physics.md, MF
-    equations at xi0 = 0): rho_hcs the positive root of B rho^2 + (2C - A) rho - 2B = 0 and
+    """Homogeneous cooling of the constant-r_t theory in closed form (docs/physics.md#free-cooling,
+    the MF equations at xi0 = 0): rho_hcs the positive root of B rho^2 + (2C - A) rho - 2B = 0 and
     Haff's coefficient k = G (A - B rho_hcs), G = 4 n chi sqrt(pi) (sigma = m = 1)."""
     eta = q * (1 + r_t) / (2 * (1 + q))
     A = (1 - r_n**2) / 4 + eta * (1 - eta) / 2
@@ -216,3 +218,26 @@ def test_temperatures_csv_says_what_it_holds(tmp_path):
                                       steady={"window": (5.0, 10.0), "T_tr": (1.0, 0.01), "T_rot": (0.5, 0.01)})
     assert all(ax.get_legend() is not None for ax in fig.axes)
     assert "paper closure" in fig._suptitle.get_text()
+
+
+def test_reliable_flag_and_the_duration_that_would_be_reliable():
+    # AR(1) samples with a = 0.7 (tau_int = (1 + a) / (2 (1 - a)) = 2.83 samples, the demo's T_tr
+    # over a 5-unit window at sample_interval 0.1). A long run (window of 1000 samples) estimates tau_int within ~10%
+    # (Sokal: sqrt(2 (2W + 1) / n) ~ 9%; 25% = 3 sigma) and so the duration that makes the
+    # window span 50 tau_int: 2 x 50 x 0.283 = 28.3 (the window is the run's second half).
+    t = np.arange(2001) * 0.1
+    T = 1.0 + 0.01 * ar1(np.random.default_rng(11), 0.7, (2, t.size))
+    s = measured_steady_state(RunResult(t, T[0], 0.3 + 0.3 * (T[1] - 1.0), np.arange(t.size, dtype=float), {}))
+    assert s["correlation_time"]["T_tr"] == pytest.approx(0.283, rel=0.25)
+    assert s["reliable_duration"] == pytest.approx(2 * RELIABLE_SPAN * 0.283, rel=0.25)
+    assert s["reliable"] and s["window_correlation_times"] > RELIABLE_SPAN
+    # The demo's old duration 10 (a window of 50 samples, ~18 tau_int) is flagged unreliable.
+    short = measured_steady_state(RunResult(t[:101], T[0, :101], T[1, :101], np.arange(101.0), {}))
+    assert not short["reliable"] and short["window_correlation_times"] < RELIABLE_SPAN
+    # At 200 samples per window (70 tau_int) the error is right: the mean
+    # squared error estimate over 400 series is within 10% of the exact variance of the mean
+    # (measured 0.94; its statistical error ~3%), and nearly all are flagged reliable (measured 91%).
+    a, n = 0.7, 201
+    ests = [blocked_mean(row) for row in ar1(np.random.default_rng(0), a, (400, n))]
+    assert np.mean([e.err**2 for e in ests]) / ar1_var_of_mean(a, n) == pytest.approx(1.0, abs=0.1)
+    assert np.mean([e.reliable for e in ests]) > 0.8

@@ -161,11 +161,13 @@ def test_cli_grid_errors_are_specific(argv, words, tmp_path, capsys):
 def test_huge_grid_is_refused_before_allocating(tmp_path, capsys):
     from roughgas.cli import main
 
+    import resource
+
     # 4e8 points at >= 1100 bytes each is ~410 GiB: refused in one line naming the override,
-    # without building the 3.2 GB meshgrid (the call returns at once).
-    t0 = time.perf_counter()
+    # without building even one 3.2 GB meshgrid array (the peak RSS grows by far less).
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
     assert main(["sweep", "--rtm=-1:1:20000", "--mu", "0.01:100:20000:log", "--out", str(tmp_path / "s.csv")]) == 2
-    assert time.perf_counter() - t0 < 5.0
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - peak < 1e6  # < 1 GiB
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "GiB" in err[0] and "--max-memory" in err[0] and "20000 x 20000" in err[0], err
     # The same request with a limit below the fixed cost is refused through the library too.

@@ -43,12 +43,13 @@ def rescaled_temperature_figure(series, *, title=None, steady=None, scale_note=N
     """
     series = list(series)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.3), constrained_layout=True)
-    for s in series:
+    for i, s in enumerate(series):
         x = np.asarray(s["t"]) / s["t_c"]
         style = s.get("style", "-")
-        axes[0].plot(x, np.asarray(s["T_tr"]) / s["T_tr_eq"], style, label=s.get("label"), ms=3)
+        color = s.get("color", f"C{i}")  # one colour per series on both panels
+        axes[0].plot(x, np.asarray(s["T_tr"]) / s["T_tr_eq"], style, color=color, label=s.get("label"), ms=3)
         if s["T_rot_eq"] > 0 and np.any(np.isfinite(np.asarray(s["T_rot"], dtype=float))):
-            axes[1].plot(x, np.asarray(s["T_rot"]) / s["T_rot_eq"], style, label=s.get("label"), ms=3)
+            axes[1].plot(x, np.asarray(s["T_rot"]) / s["T_rot_eq"], style, color=color, label=s.get("label"), ms=3)
     if steady is not None and series:
         ref = series[0]
         x0, x1 = steady["window"][0] / ref["t_c"], steady["window"][1] / ref["t_c"]

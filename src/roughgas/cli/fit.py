@@ -11,8 +11,12 @@ steady part). Each DATA is a run directory written by `roughgas simulate` (tempe
 meta.json) or a CSV with columns t,T_tr,T_rot and a scene file of the same name with suffix
 .toml beside it; the scene gives the fixed parameters and the starting values. Several DATA are
 fitted jointly: rtm and mu are shared by all runs, the other free parameters are per run.
-Writes fit.json (estimates, standard_errors, loss, iterations, identifiability verdict, data
-files) and a plot of data against the fitted theory beside it (same name, .png)."""
+Writes fit.json (estimates, standard_errors, loss; "optimizer": whether L-BFGS reached a minimum;
+"identifiable": whether that minimum is a point, with the verdict; "coordinates": the fitted
+coordinates such as 1/(1+mu) with their covariance; data files and scenes) and a plot of data
+against the fitted theory (--plot, default --out with suffix .png; it may not be --out itself).
+With the paper closure one run determines only <r_t>: fit runs at several r_n, or use
+--closure coulomb, to identify both rtm and mu."""
 
 
 def register(sub) -> None:

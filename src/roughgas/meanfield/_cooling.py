@@ -11,7 +11,8 @@ rho = T_rot / T_tr relaxes to the fixed point rho_hcs of
     T_tr(t)  = T_tr(0) / (1 + t / t_0)^2,   t_0 = 2 / (k sqrt(T_tr(0))),
     T_tr(t)  -> 4 / (k^2 t^2)   for t >> t_0   (independent of T_tr(0)).
 
-Units: k [1 / (time sqrt(energy))], t_0 [time], temperatures [energy].
+Units: k [1 / (time sqrt(energy))], t_0 [time], temperatures [energy]. Derivation:
+docs/physics.md#free-cooling.
 """
 
 from __future__ import annotations
