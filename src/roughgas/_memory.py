@@ -1,14 +1,12 @@
 """Memory guards: estimate what a computation needs before allocating, refuse in one line.
 
-``available_memory()`` reads MemAvailable from /proc/meminfo (Linux; the memory the kernel
-can give without swapping), else physical pages from ``os.sysconf``; ``check_memory`` raises
+``available_memory()`` is the memory the kernel can give without swapping (MemAvailable, read
+by the engines' driver, which guards the simulations' size the same way); ``check_memory`` raises
 ParameterError naming what was asked, the bytes needed and available, and the flag that
 overrides the limit.
 """
 
 from __future__ import annotations
-
-import os
 
 from ._validate import ParameterError
 
@@ -16,18 +14,11 @@ GIB = 2.0**30
 
 
 def available_memory() -> int | None:
-    """Bytes of memory available to a new allocation (None if the platform does not say)."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):
-        return None
+    """Bytes of memory available to a new allocation (None if the platform does not say):
+    the engines' reader (``roughgas.engines._driver.available_memory_bytes``), one for the package."""
+    from .engines._driver import available_memory_bytes
+
+    return available_memory_bytes()
 
 
 def check_memory(needed: float, what: str, *, limit: float | None = None, override: str = "") -> None:
