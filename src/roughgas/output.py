@@ -27,7 +27,8 @@ class RunResult:
             derived numerics (time step, stiffness, ...), extra observables.
         steady: the measured steady state over the run's second half with blocking errors
             (``measured_steady_state``: T_tr, T_tr_err, T_rot, R, ...), as meta.json's
-            "steady"; filled by every engine's run (``roughgas.engines.run``), None otherwise.
+            "steady"; filled by every engine's run (``roughgas.engines.run``), None otherwise
+            and for free cooling (xi0 = 0: no steady state, ``is_free_cooling``).
     """
 
     t: np.ndarray

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from .._validate import ParameterError
-from ..output import RunResult, measured_steady_state
+from ..output import RunResult, is_free_cooling, measured_steady_state
 from . import _checkpoint
 from ._base import REQUIRED_SAMPLES, Engine
 from .._progress import Progress
@@ -178,7 +178,8 @@ def run(engine: Engine, scenes, *, progress: bool = False, checkpoint_dir=None, 
         t = times[k] if times.shape[0] > 1 else times[0]
         r = RunResult(t=np.array(t, dtype=float), T_tr=samples["T_tr"][k].copy(), T_rot=samples["T_rot"][k].copy(),
                       collisions=np.asarray(samples["collisions"][k]).astype(np.int64), info=info)
-        r.steady = measured_steady_state(r, N=scenes[k].particles.N)  # as meta.json's "steady" (write_run)
+        # as meta.json's "steady" (write_run); None for free cooling, which has no steady state
+        r.steady = None if is_free_cooling(scenes[k]) else measured_steady_state(r, N=scenes[k].particles.N)
         results.append(r)
     if own_bar:
         bar.close()
