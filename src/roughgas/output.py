@@ -27,7 +27,8 @@ class RunResult:
             derived numerics (time step, stiffness, ...), extra observables.
         steady: the measured steady state over the run's second half with blocking errors
             (``measured_steady_state``: T_tr, T_tr_err, T_rot, R, ...), as meta.json's
-            "steady"; filled by every engine's run (``roughgas.engines.run``), None otherwise.
+            "steady"; filled by every engine's run (``roughgas.engines.run``), None otherwise
+            and for free cooling (xi0 = 0: no steady state, ``is_free_cooling``).
     """
 
     t: np.ndarray
@@ -66,6 +67,10 @@ class MeanEstimate:
 
 #: Fewest blocks a blocking level may have (fewer give an error of the error above 1/sqrt(2*7) ~ 27%).
 MIN_BLOCKS = 8
+#: Integrated autocorrelation times a window must span for its errors to be flagged reliable.
+#: Measured on AR(1) series with tau_int = 2.8 samples (the demo's T_tr): at 50 tau_int the
+#: mean squared error estimate is 0.94 of the true variance of the mean, at 18 tau_int 0.69.
+RELIABLE_SPAN = 50.0
 #: Sokal's window constant: sum the autocorrelation up to the first lag W >= C tau_int(W).
 SOKAL_WINDOW = 5.0
 
@@ -138,7 +143,7 @@ def blocked_mean(x) -> MeanEstimate:
     # E[sample variance] = sigma^2 (1 - 2 tau_int / n) for a correlated series: undo that bias.
     tau = max(autocorrelation_time(x), 0.5)
     var_of_mean = s0**2 * 2.0 * tau / max(1.0 - 2.0 * tau / n, 0.5)
-    return MeanEstimate(mean, math.sqrt(var_of_mean), 0, int(n / (2.0 * tau)), n >= 50.0 * tau)
+    return MeanEstimate(mean, math.sqrt(var_of_mean), 0, int(n / (2.0 * tau)), n >= RELIABLE_SPAN * tau)
 
 
 def blocked_ratio(num, den) -> MeanEstimate:
@@ -168,7 +173,10 @@ def measured_steady_state(result: RunResult, fraction: float = 0.5, N: int | Non
 
     Each value X comes with X_err (blocking error, one standard deviation, see ``blocked_mean``);
     ``window`` is the time interval used, ``block_size`` the blocks (in samples) behind each
-    error, ``reliable`` False where the series was too short for its correlation time.
+    error, ``reliable`` False where the series was too short for its correlation time;
+    ``correlation_time`` the integrated autocorrelation time of T_tr and T_rot [time],
+    ``window_correlation_times`` how many of the longer one the window spans and
+    ``reliable_duration`` the run duration whose window would span ``RELIABLE_SPAN`` of them.
     Also the measured collision frequency per particle over the window [1/time] when the
     particle number is known (``N``, else info["N"]): nu = 2 dC / (N dt), each collision (a pair) counting
     for both particles, the convention of the Enskog nu of the MF theory.
@@ -189,6 +197,16 @@ def measured_steady_state(result: RunResult, fraction: float = 0.5, N: int | Non
         out[f"{k}_err"] = e.err
     out["block_size"] = {k: e.block_size for k, e in est.items()}
     out["reliable"] = all(e.reliable for e in est.values())
+    # How long a run would give reliable errors: the window must hold RELIABLE_SPAN integrated
+    # autocorrelation times of every series (the fallback's criterion, n >= 50 tau_int).
+    tw = t[mask]
+    dt = float(np.mean(np.diff(tw))) if tw.size > 1 else math.nan
+    taus = {k: autocorrelation_time(np.asarray(v)[mask]) for k, v in (("T_tr", result.T_tr), ("T_rot", result.T_rot))}
+    out["correlation_time"] = {k: tau * dt for k, tau in taus.items()}
+    span = (tw[-1] - tw[0]) / max(max(out["correlation_time"].values()), 1e-300) if tw.size > 1 else 0.0
+    out["window_correlation_times"] = float(span)
+    need_window = RELIABLE_SPAN * max(out["correlation_time"].values())
+    out["reliable_duration"] = float(need_window / fraction) if fraction > 0 else math.inf
     N = N or result.info.get("N")
     coll = np.asarray(result.collisions, dtype=float)[mask]
     tw = t[mask]
@@ -248,6 +266,74 @@ def theory_steady_states(scene) -> dict:
     return {c: steady_state(params, c).as_dict() for c in theory_closures()}
 
 
+def is_free_cooling(scene) -> bool:
+    """True for a scene without driving (xi0 = 0): it cools for ever, Haff's law, no steady state."""
+    return scene.driving.xi0 == 0.0
+
+
+#: Why meta.json's "steady" is null for a free-cooling run.
+FREE_COOLING_NOTE = ("xi0 = 0 (free cooling): the gas cools without limit (Haff's law, T_tr ~ t^-2), "
+                     "so there is no steady state to average and no driven T^eq; 'theory' holds the "
+                     "homogeneous cooling state of each closure instead")
+
+
+def _meanfield_curves(scene, result: RunResult, samples: int = 400) -> tuple[np.ndarray, dict]:
+    """(ts, closure -> (T_tr, T_rot)): MF curves solved from the run's first sample over the run."""
+    from .meanfield import solve
+
+    params = driven_meanfield_params(scene)
+    t = np.asarray(result.t, dtype=float)
+    ts = np.linspace(0.0, max(float(t[-1] - t[0]), 0.0), samples)
+    T_tr0, T_rot0 = float(np.asarray(result.T_tr)[0]), float(np.asarray(result.T_rot)[0])
+    curves = {}
+    for closure in theory_closures():
+        c = solve(params, ts, T_tr0=T_tr0, T_rot0=max(T_rot0, 0.0), closure=closure)
+        curves[closure] = (np.asarray(c.T_tr), np.asarray(c.T_rot))
+    return ts + t[0], curves
+
+
+def free_cooling_theory(scene, result: RunResult, mf_curves, *, fraction: float = 0.5) -> dict:
+    r"""closure -> the homogeneous cooling state, Haff's law and the run against the MF curve.
+
+    Per closure: ``R_hcs``, ``gamma_hcs``, ``k`` (Haff's coefficient, dT_tr/dt = -k T_tr^{3/2}
+    once T_rot/T_tr = R_hcs), ``t_0`` = 2 / (k sqrt(T_tr(0))) [time] for the run's T_tr(0),
+    ``asymptote`` (T_tr -> 4 / (k^2 t^2)), the MF curve from the run's first sample at the last
+    sample time (``T_tr_end``, ``T_rot_end``) and ``sim_over_theory``: the mean over the run's
+    last ``fraction`` of T_tr,sim(t) / T_tr,MF(t) and of R_sim(t) / R_MF(t), with blocking errors.
+    """
+    from .meanfield import homogeneous_cooling_state
+
+    params = driven_meanfield_params(scene)
+    t = np.asarray(result.t, dtype=float)
+    T_tr = np.asarray(result.T_tr, dtype=float)
+    T_rot = np.asarray(result.T_rot, dtype=float)
+    ts, curves = mf_curves
+    mask = steady_window(t, fraction)
+    out = {}
+    for closure, (mf_tr, mf_rot) in curves.items():
+        hcs = homogeneous_cooling_state(params, closure)
+        # The MF curves are smooth on the 400-point grid: log-linear interpolation errs < 1e-6.
+        tr = np.exp(np.interp(t, ts, np.log(mf_tr)))
+        R_mf = np.interp(t, ts, mf_rot / mf_tr)
+        ratio_tr = blocked_mean((T_tr / tr)[mask])
+        entry = {
+            "R_hcs": hcs["R"],
+            "gamma_hcs": hcs["gamma"],
+            "k": hcs["k"],
+            "t_0": 2.0 / (hcs["k"] * math.sqrt(T_tr[0])) if hcs["k"] > 0 else math.inf,
+            "law": "T_tr(t) = T_tr(0) / (1 + t/t_0)^2 once T_rot/T_tr = R_hcs (Haff)",
+            "asymptote": "T_tr -> 4 / (k^2 t^2)",
+            "T_tr_end": float(mf_tr[-1]),
+            "T_rot_end": float(mf_rot[-1]),
+            "sim_over_theory": {"T_tr": ratio_tr.mean, "T_tr_err": ratio_tr.err},
+        }
+        if np.all(R_mf[mask] > 0):
+            ratio_R = blocked_mean((T_rot / T_tr)[mask] / R_mf[mask])
+            entry["sim_over_theory"].update(R=ratio_R.mean, R_err=ratio_R.err)
+        out[closure] = entry
+    return out
+
+
 def write_run(directory, scene, result: RunResult, *, steady_fraction: float = 0.5) -> dict:
     """Write a run directory and return the meta dictionary written to meta.json.
 
@@ -264,7 +350,12 @@ def write_run(directory, scene, result: RunResult, *, steady_fraction: float = 0
                           engine's remaining scalar facts).
         temperatures.png  T/T^eq against t/t_c: simulation and MF curves solved from the
                           simulation's t = 0 temperatures; both scaled by the "paper" closure's
-                          T^eq and t_c (the "constant" closure when "paper" is absent).
+                          T^eq and t_c (the "constant" closure when "paper" is absent), the
+                          steady window shaded with its mean +- error.
+    Free cooling (xi0 = 0, ``is_free_cooling``): "steady" is null with the reason in
+    "steady_note", "theory" holds each closure's homogeneous cooling state and Haff's law
+    (``free_cooling_theory``), and temperatures.png shows T_tr/T_tr(0) against 1 + t/t_0 with
+    Haff's law and T_rot/T_tr against R_hcs.
     """
     from pathlib import Path
 
@@ -278,57 +369,119 @@ def write_run(directory, scene, result: RunResult, *, steady_fraction: float = 0
     local = result.info.get("observables", {}).get("T_tr_local")
     if local is not None:
         columns["T_tr_local"] = local
-    write_csv_atomic(directory / "temperatures.csv", columns)
+    units = {"t": "time (0 when driving starts)", "T_tr": "energy", "T_rot": "energy",
+             "collisions": "count, cumulative since t = 0 (pairs)"}
+    if local is not None:
+        units["T_tr_local"] = "energy"
+    write_csv_atomic(directory / "temperatures.csv", columns, header={
+        "roughgas": f"{__version__} run of scene {scene.name!r} ({result.info.get('engine', '?')} engine); "
+                    "meta.json beside this file holds the scene and the analysis",
+        "units": units,
+        "note": "temperatures are energies per degree of freedom: T_tr = m <|v - V_cm|^2>/2, T_rot = I <w^2>; "
+                "diameter, mass, k_B = 1 unless the scene says otherwise",
+    })
 
-    steady = measured_steady_state(result, steady_fraction, N=scene.particles.N)
-    if "collision_frequency" in steady:
-        from .meanfield import collision_frequency
-
-        steady["enskog_collision_frequency"] = float(collision_frequency(scene.meanfield_params, steady["T_tr"]))
-    theory = theory_steady_states(scene)
-    for ss in theory.values():
-        ss["sim_over_theory"] = {"T_tr": steady["T_tr"] / ss["T_tr_eq"],
-                                 "R": steady["R"] / ss["R"] if ss["R"] > 0 else math.nan}
+    mf_curves = _meanfield_curves(scene, result)
     info = {k: v for k, v in result.info.items() if k != "observables"}
     meta = {"name": scene.name, "version": __version__}
     meta.update({k: info[k] for k in TOP_LEVEL_KEYS if k in info})
     meta["scene"] = scene.to_dict()
     meta["contact"] = {k: info[k] for k in CONTACT_KEYS if k in info}
-    meta["steady"] = steady
+    meta["columns"] = units
+    if is_free_cooling(scene):
+        meta["steady"] = None
+        meta["steady_note"] = FREE_COOLING_NOTE
+        theory = free_cooling_theory(scene, result, mf_curves, fraction=steady_fraction)
+        meta["theory_kind"] = "free cooling: homogeneous cooling state and Haff's law per closure"
+    else:
+        steady = measured_steady_state(result, steady_fraction, N=scene.particles.N)
+        if "collision_frequency" in steady:
+            from .meanfield import collision_frequency
+
+            steady["enskog_collision_frequency"] = float(collision_frequency(scene.meanfield_params, steady["T_tr"]))
+        theory = theory_steady_states(scene)
+        for ss in theory.values():
+            ss["sim_over_theory"] = {"T_tr": steady["T_tr"] / ss["T_tr_eq"] if 0 < ss["T_tr_eq"] < math.inf else None,
+                                     "R": steady["R"] / ss["R"] if ss["R"] > 0 else None}
+        meta["steady"] = steady
+        meta["theory_kind"] = "driven steady state per closure"
     meta["theory"] = theory
     meta["theory_driving"] = "m xi0^2 (1 - 1/N) (momentum-conserving kicks)"
     meta["info"] = {k: v for k, v in info.items() if np.ndim(v) == 0 and k not in TOP_LEVEL_KEYS and k not in CONTACT_KEYS}
     write_json_atomic(directory / "meta.json", meta)
-    _plot_run(directory / "temperatures.png", scene, result, theory)
+    if is_free_cooling(scene):
+        _plot_free_cooling(directory / "temperatures.png", scene, result, theory, mf_curves)
+    else:
+        _plot_run(directory / "temperatures.png", scene, result, theory, meta["steady"], mf_curves)
     return meta
 
 
-def _plot_run(path, scene, result: RunResult, theory: dict) -> None:
-    from .meanfield import solve
+def reference_closure(theory: dict) -> str:
+    """The closure the plot scales by: "paper", else the first reported."""
+    return "paper" if "paper" in theory else next(iter(theory))
+
+
+def _title(scene) -> str:
+    c, p = scene.collision, scene.particles
+    return (f"{scene.name}: $N$ = {p.N}, $\\phi$ = {p.area_fraction:g}, $r_n$ = {c.normal_restitution:g}, "
+            f"$r_t^m$ = {c.max_tangential_restitution:g}, $\\mu$ = {c.friction:g}, $\\xi_0$ = {scene.driving.xi0:g}")
+
+
+def _plot_run(path, scene, result: RunResult, theory: dict, steady: dict, mf_curves) -> None:
     from .plotting import save_rescaled_temperatures
 
-    ref = theory.get("paper") or theory[next(iter(theory))]
+    ref_name = reference_closure(theory)
+    ref = theory[ref_name]
     scale = dict(T_tr_eq=ref["T_tr_eq"], T_rot_eq=ref["T_rot_eq"], t_c=ref["t_c"])
     t = np.asarray(result.t, dtype=float)
     series = [dict(t=t, T_tr=result.T_tr, T_rot=result.T_rot, label=f"simulation ({result.info.get('engine', '?')})",
                    style=".", **scale)]
     local = result.info.get("observables", {}).get("T_tr_local")
     if local is not None:
-        series.append(dict(t=t, T_tr=local, T_rot=np.full_like(t, np.nan), label="simulation, local T_tr",
+        series.append(dict(t=t, T_tr=local, T_rot=np.full_like(t, np.nan), label="simulation, local $T_{tr}$",
                            style="x", **scale))
-    params = driven_meanfield_params(scene)
-    ts = np.linspace(0.0, max(float(t[-1]), 0.0), 400)
-    T_tr0, T_rot0 = float(np.asarray(result.T_tr)[0]), float(np.asarray(result.T_rot)[0])
-    for closure in theory:
-        curves = solve(params, ts, T_tr0=T_tr0, T_rot0=max(T_rot0, 0.0), closure=closure)
-        series.append(dict(t=ts, T_tr=np.asarray(curves.T_tr), T_rot=np.asarray(curves.T_rot),
-                           label=f"MF ({closure})", style="-", **scale))
-    c = scene.collision
+    ts, curves = mf_curves
+    for closure, (T_tr, T_rot) in curves.items():
+        series.append(dict(t=ts, T_tr=T_tr, T_rot=T_rot, label=f"MF ({closure})", style="-", **scale))
+    steady_band = {"window": steady["window"], "T_tr": (steady["T_tr"], steady["T_tr_err"]),
+                   "T_rot": (steady["T_rot"], steady["T_rot_err"])}
     save_rescaled_temperatures(
-        path, series,
-        title=(f"{scene.name}: N={scene.particles.N}, phi={scene.particles.area_fraction:g}, r_n={c.normal_restitution:g}, "
-               f"r_t^m={c.max_tangential_restitution:g}, mu={c.friction:g}"),
+        path, series, title=_title(scene), steady=steady_band,
+        scale_note=(f"$T^{{eq}}$, $t_c$: MF {ref_name} closure, $T_{{tr}}^{{eq}}$ = {ref['T_tr_eq']:.4g}, "
+                    f"$T_{{rot}}^{{eq}}$ = {ref['T_rot_eq']:.4g}, $t_c$ = {ref['t_c']:.4g}"),
     )
+
+
+def _plot_free_cooling(path, scene, result: RunResult, theory: dict, mf_curves) -> None:
+    from .plotting import save_free_cooling
+
+    ref_name = reference_closure(theory)
+    save_free_cooling(path, result, mf_curves, theory, ref_name, title=_title(scene),
+                      engine=result.info.get("engine", "?"))
+
+
+def summary_lines(directory, meta: dict) -> list[str]:
+    """What ``roughgas simulate`` prints after writing a run directory (one string per line)."""
+    lines = [f"wrote {directory}/temperatures.csv, meta.json, temperatures.png (wall {meta.get('wall_s', math.nan):.1f} s)"]
+    s = meta["steady"]
+    if s is None:
+        lines.append(f"  no steady state: {meta['steady_note']}")
+        for closure, hc in meta["theory"].items():
+            r = hc["sim_over_theory"]
+            lines.append(f"  MF ({closure}): R_hcs = {hc['R_hcs']:.4g}, Haff t_0 = {hc['t_0']:.4g}; "
+                         f"T_tr sim/MF over the last half = {r['T_tr']:.4g} +- {r['T_tr_err']:.2g}")
+        return lines
+    lines.append(f"  steady T_tr = {s['T_tr']:.5g} +- {s['T_tr_err']:.2g}, T_rot = {s['T_rot']:.5g} +- {s['T_rot_err']:.2g}, "
+                 f"R = {s['R']:.4g} +- {s['R_err']:.2g}  (t >= {s['window'][0]:g})")
+    if not s["reliable"]:
+        slow = max(s["correlation_time"], key=s["correlation_time"].get)
+        lines.append(f"  (errors rough, likely low: the window spans {s['window_correlation_times']:.0f} correlation "
+                     f"times of {slow} ({s['correlation_time'][slow]:.2g}), {RELIABLE_SPAN:.0f} are needed: "
+                     f"--duration {s['reliable_duration']:.3g} at least gives reliable ones; slowly wandering "
+                     "series show longer correlation times in longer windows)")
+    for closure, ss in meta["theory"].items():
+        lines.append(f"  MF ({closure}): T_tr_eq = {ss['T_tr_eq']:.5g}, R = {ss['R']:.4g}, t_c = {ss['t_c']:.4g}")
+    return lines
 
 
 def _scene_from_meta(meta: dict, name: str):
@@ -371,7 +524,7 @@ def read_run(path) -> tuple:
             meta = json.loads(meta_path.read_text())
         except json.JSONDecodeError as exc:
             raise ParameterError(f"{meta_path}: not valid JSON ({exc})") from None
-        scene = _scene_from_meta(meta, path.name)
+        scene = _scene_from_meta(meta, meta.get("name") or path.name)  # the scene's name, not the directory's
     elif path.suffix == ".csv":
         if not path.is_file():
             raise FileNotFoundError(f"data file {str(path)!r} not found")
@@ -384,6 +537,8 @@ def read_run(path) -> tuple:
         raise ParameterError(f"DATA {str(path)!r} must be a run directory or a .csv file")
     try:
         cols = read_csv(csv)
+    except ParameterError:
+        raise  # read_csv's own message names the file and what is wrong with it
     except ValueError as exc:
         raise ParameterError(f"{csv}: cannot read CSV ({exc})") from None
     missing = [c for c in ("t", "T_tr", "T_rot") if c not in cols]

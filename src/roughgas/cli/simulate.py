@@ -65,12 +65,14 @@ def scene_with_overrides(args):
 
 def run(args) -> int:
     from .._progress import Progress
+    from ..io import check_output_path
 
+    check_output_path(args.out, "--out", directory=True)  # before compiling anything
     # one set of bars for the whole wait: imports, the engine's phases, then writing the outputs
     bar = Progress(enabled=sys.stderr.isatty() if args.progress is None else args.progress, prefix="roughgas simulate")
     bar.phase("starting (imports)")
     try:
-        from ..output import write_run
+        from ..output import summary_lines, write_run
 
         scene = scene_with_overrides(args)
         result = engine_run(args.engine)(scene, progress=bar, checkpoint_dir=args.out, resume=args.resume,
@@ -79,14 +81,5 @@ def run(args) -> int:
         meta = write_run(args.out, scene, result)
     finally:
         bar.close()
-    s = meta["steady"]
-    print(f"wrote {args.out}/temperatures.csv, meta.json, temperatures.png "
-          f"(wall {meta.get('wall_s', float('nan')):.1f} s)")
-    print(f"  steady T_tr = {s['T_tr']:.5g} +- {s['T_tr_err']:.2g}, T_rot = {s['T_rot']:.5g} +- {s['T_rot_err']:.2g}, "
-          f"R = {s['R']:.4g} +- {s['R_err']:.2g}  (t >= {s['window'][0]:g})")
-    if not s["reliable"]:
-        print("  (the window is short against the correlation time: the errors are rough, likely low; "
-              "a longer --duration gives reliable ones)")
-    for closure, ss in meta["theory"].items():
-        print(f"  MF ({closure}): T_tr_eq = {ss['T_tr_eq']:.5g}, R = {ss['R']:.4g}, t_c = {ss['t_c']:.4g}")
+    print("\n".join(summary_lines(args.out, meta)))
     return 0
