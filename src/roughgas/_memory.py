@@ -1,7 +1,7 @@
 """Memory guards: estimate what a computation needs before allocating, refuse in one line.
 
-``available_memory()`` is the memory the kernel can give without swapping (MemAvailable, read
-by the engines' driver, which guards the simulations' size the same way); ``check_memory`` raises
+``available_memory()`` is the memory the kernel can give without swapping (MemAvailable; the
+engines' driver guards the simulations' size with the same reader); ``check_memory`` raises
 ParameterError naming what was asked, the bytes needed and available, and the flag that
 overrides the limit.
 """
@@ -14,11 +14,22 @@ GIB = 2.0**30
 
 
 def available_memory() -> int | None:
-    """Bytes of memory available to a new allocation (None if the platform does not say):
-    the engines' reader (``roughgas.engines._driver.available_memory_bytes``), one for the package."""
-    from .engines._driver import available_memory_bytes
+    """Bytes of memory available to a new allocation [bytes]: MemAvailable of /proc/meminfo
+    (Linux), else free pages x page size from os.sysconf; None when neither is known. The one
+    reader of the package (the engines' driver guards the simulations' size with it too)."""
+    import os
 
-    return available_memory_bytes()
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
 
 
 def check_memory(needed: float, what: str, *, limit: float | None = None, override: str = "") -> None:

@@ -13,11 +13,11 @@ with blocking errors, ``roughgas.output.measured_steady_state``: what meta.json'
 from __future__ import annotations
 
 import datetime
-import os
 import time
 
 import numpy as np
 
+from .._memory import available_memory
 from .._validate import ParameterError
 from ..output import RunResult, is_free_cooling, measured_steady_state
 from . import _checkpoint
@@ -28,19 +28,8 @@ __all__ = ["run", "available_memory_bytes", "check_memory"]
 
 
 def available_memory_bytes() -> int | None:
-    """Memory the system can give a new allocation [bytes]: MemAvailable of /proc/meminfo
-    (Linux), else free pages x page size from os.sysconf; None when neither is known."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):
-        return None
+    """Memory the system can give a new allocation [bytes] (``roughgas._memory.available_memory``)."""
+    return available_memory()
 
 
 def check_memory(needed: int, allow_large: bool = False) -> None:
