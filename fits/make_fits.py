@@ -90,7 +90,7 @@ def simulate(engines, N1, N, log=print, runs=RUNS, only=None, duration=None, N_d
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--stage", choices=["all", "simulate", "fit"], default="all")
-    p.add_argument("--engines", default="soft,dsmc", help="comma-separated: soft,dsmc,ed (default soft,dsmc)")
+    p.add_argument("--engines", default="soft,dsmc,ed", help="comma-separated: soft,dsmc,ed (default all three)")
     p.add_argument("--N1", type=int, default=11025, help="N for the soft-sphere Fig. 1 runs (default 11025)")
     p.add_argument("--N-dsmc", type=int, default=11025, help="N for every DSMC run (default 11025)")
     p.add_argument("--N", type=int, default=2000, help="N for the soft-sphere Figs. 2-3 runs (default 2000)")
