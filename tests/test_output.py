@@ -234,6 +234,7 @@ def test_reliable_flag_and_the_duration_that_would_be_reliable():
     # The demo's old duration 10 (a window of 50 samples, ~18 tau_int) is flagged unreliable.
     short = measured_steady_state(RunResult(t[:101], T[0, :101], T[1, :101], np.arange(101.0), {}))
     assert not short["reliable"] and short["window_correlation_times"] < RELIABLE_SPAN
+    assert short["reliable"] == all(short["reliable_each"].values()) and set(short["reliable_each"]) == {"T_tr", "T_rot", "R"}
     # At 200 samples per window (70 tau_int) the error is right: the mean
     # squared error estimate over 400 series is within 10% of the exact variance of the mean
     # (measured 0.94; its statistical error ~3%), and nearly all are flagged reliable (measured 91%).

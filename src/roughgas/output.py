@@ -173,7 +173,8 @@ def measured_steady_state(result: RunResult, fraction: float = 0.5, N: int | Non
 
     Each value X comes with X_err (blocking error, one standard deviation, see ``blocked_mean``);
     ``window`` is the time interval used, ``block_size`` the blocks (in samples) behind each
-    error, ``reliable`` False where the series was too short for its correlation time;
+    error, ``reliable`` False where a series was too short for its correlation time (per series
+    in ``reliable_each``);
     ``correlation_time`` the integrated autocorrelation time of T_tr and T_rot [time],
     ``window_correlation_times`` how many of the longer one the window spans and
     ``reliable_duration`` the run duration whose window would span ``RELIABLE_SPAN`` of them.
@@ -197,6 +198,7 @@ def measured_steady_state(result: RunResult, fraction: float = 0.5, N: int | Non
         out[f"{k}_err"] = e.err
     out["block_size"] = {k: e.block_size for k, e in est.items()}
     out["reliable"] = all(e.reliable for e in est.values())
+    out["reliable_each"] = {k: e.reliable for k, e in est.items()}
     # How long a run would give reliable errors: the window must hold RELIABLE_SPAN integrated
     # autocorrelation times of every series (the fallback's criterion, n >= 50 tau_int).
     tw = t[mask]
