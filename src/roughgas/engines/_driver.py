@@ -13,11 +13,11 @@ with blocking errors, ``roughgas.output.measured_steady_state``: what meta.json'
 from __future__ import annotations
 
 import datetime
-import os
 import time
 
 import numpy as np
 
+from .._memory import available_memory
 from .._validate import ParameterError
 from ..output import RunResult, is_free_cooling, measured_steady_state
 from . import _checkpoint
@@ -28,19 +28,8 @@ __all__ = ["run", "available_memory_bytes", "check_memory"]
 
 
 def available_memory_bytes() -> int | None:
-    """Memory the system can give a new allocation [bytes]: MemAvailable of /proc/meminfo
-    (Linux), else free pages x page size from os.sysconf; None when neither is known."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):
-        return None
+    """Memory the system can give a new allocation [bytes] (``roughgas._memory.available_memory``)."""
+    return available_memory()
 
 
 def check_memory(needed: int, allow_large: bool = False) -> None:
@@ -90,9 +79,18 @@ def run(engine: Engine, scenes, *, progress: bool = False, checkpoint_dir=None, 
     scenes = list(scenes)
     if not scenes:
         raise ParameterError("run needs at least one scene")
+    if isinstance(progress, Progress):  # the caller's bars: it closes them
+        return _run(engine, scenes, progress, checkpoint_dir, resume, allow_large, on_checkpoint)
+    bar = Progress(enabled=progress, prefix=f"roughgas {engine.name}")
+    try:
+        return _run(engine, scenes, bar, checkpoint_dir, resume, allow_large, on_checkpoint)
+    finally:
+        bar.close()
+
+
+def _run(engine: Engine, scenes: list, bar: Progress, checkpoint_dir, resume: bool, allow_large: bool,
+         on_checkpoint) -> list:
     wall0 = time.perf_counter()
-    own_bar = not isinstance(progress, Progress)
-    bar = Progress(enabled=progress, prefix=f"roughgas {engine.name}") if own_bar else progress
     bar.phase("preparing")
     plan = engine.prepare(scenes)
     check_memory(plan.memory_bytes, allow_large)
@@ -181,6 +179,4 @@ def run(engine: Engine, scenes, *, progress: bool = False, checkpoint_dir=None, 
         # as meta.json's "steady" (write_run); None for free cooling, which has no steady state
         r.steady = None if is_free_cooling(scenes[k]) else measured_steady_state(r, N=scenes[k].particles.N)
         results.append(r)
-    if own_bar:
-        bar.close()
     return results
