@@ -280,17 +280,21 @@ FREE_COOLING_NOTE = ("xi0 = 0 (free cooling): the gas cools without limit (Haff'
 
 
 def _meanfield_curves(scene, result: RunResult, samples: int = 400) -> tuple[np.ndarray, dict]:
-    """(ts, closure -> (T_tr, T_rot)): MF curves solved from the run's first sample over the run."""
-    from .meanfield import solve
+    """(ts, closure -> (T_tr, T_rot)): MF curves solved from the run's first sample over the run.
+
+    By ``meanfield.solve_fixed_step`` (all closures in one cheaply compiled program, ~1e-6
+    relative to ``meanfield.solve``): compiling ``solve`` for three closures was most of the
+    time spent writing a run directory.
+    """
+    from .meanfield import solve_fixed_step
 
     params = driven_meanfield_params(scene)
     t = np.asarray(result.t, dtype=float)
     ts = np.linspace(0.0, max(float(t[-1] - t[0]), 0.0), samples)
     T_tr0, T_rot0 = float(np.asarray(result.T_tr)[0]), float(np.asarray(result.T_rot)[0])
-    curves = {}
-    for closure in theory_closures():
-        c = solve(params, ts, T_tr0=T_tr0, T_rot0=max(T_rot0, 0.0), closure=closure)
-        curves[closure] = (np.asarray(c.T_tr), np.asarray(c.T_rot))
+    closures = theory_closures()
+    solved = solve_fixed_step(params, ts, T_tr0=T_tr0, T_rot0=max(T_rot0, 0.0), closures=closures)
+    curves = {name: (np.asarray(c.T_tr), np.asarray(c.T_rot)) for name, c in zip(closures, solved)}
     return ts + t[0], curves
 
 

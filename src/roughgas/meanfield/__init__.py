@@ -8,6 +8,7 @@ Public namespace (curated; implementation in private modules):
     temperature_rates, steady_state, SteadyState, jacobian, linearised_rates,
         printed_gamma, two_dimensional_gamma                                     (_steady)
     solve, solve_batch (N sets, stiffness-sorted vmapped chunks), TemperatureCurves (_solve)
+    solve_fixed_step: the curves of several closures by fixed-step RK4, cheap to compile (_fixed_step)
     CoulombClosure ("coulomb"): Gaussian averages with per-collision Coulomb r_t  (_coulomb)
     homogeneous_cooling_state, haff_temperature: free cooling, Haff's law        (_cooling)
 """
@@ -33,6 +34,7 @@ from ._steady import (
     two_dimensional_gamma,
 )
 from ._solve import TemperatureCurves, solve, solve_batch
+from ._fixed_step import solve_fixed_step
 from ._coulomb import CoulombClosure  # registers "coulomb"
 from ._cooling import haff_temperature, homogeneous_cooling_state
 
@@ -60,6 +62,7 @@ __all__ = [
     "TemperatureCurves",
     "solve",
     "solve_batch",
+    "solve_fixed_step",
     "homogeneous_cooling_state",
     "haff_temperature",
     "CoulombClosure",
