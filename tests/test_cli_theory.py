@@ -86,7 +86,8 @@ def test_console_script_bad_input_one_line_exit_2():
         (["--t-end", "-1"], ["--t-end"]),
         (["--out", "x.csv"], ["--t-end"]),
         (["--t-end", "1", "--samples", "1"], ["--samples"]),
-        (["--xi0", "0", "--t-end", "1", "--plot", "x.png"], ["--plot", "steady state"]),
+        (["--rn", "1", "--rtm", "-1", "--t-end", "1", "--plot", "x.png"], ["--plot", "steady state"]),
+        (["--xi0", "0", "--rn", "1", "--rtm", "-1", "--t-end", "1", "--plot", "x.png"], ["--plot", "Haff"]),
     ],
 )
 def test_bad_input_names_the_parameter(argv, words, capsys, tmp_path, monkeypatch):
@@ -162,6 +163,28 @@ def test_free_cooling_curve_without_plot(tmp_path, capsys):
     capsys.readouterr()
     data = read_csv(csv)
     assert np.all(np.isfinite(data["T_tr"])) and np.all(np.diff(data["T_tr"]) < 0)
+
+
+def test_free_cooling_plot_follows_haffs_law(tmp_path, capsys):
+    """--plot at xi0 = 0: the free-cooling figure (as of a run directory) and Haff's law."""
+    csv, png = tmp_path / "cool.csv", tmp_path / "cool.png"
+    assert main(["theory", "--xi0", "0", "--t-end", "500", "--samples", "61", "--out", str(csv), "--plot", str(png),
+                 "--json"]) == 0
+    haff = json.loads(capsys.readouterr().out)["haff"]
+    data = read_csv(csv)
+    t, T_tr, T_rot = data["t"], data["T_tr"], data["T_rot"]
+    assert haff["t_0"] == pytest.approx(2.0 / haff["k"], rel=1e-12)  # t_0 = 2 / (k sqrt(T0)), T0 = 1
+    # The integrated curve relaxes to the cooling state's ratio (a root found by bisection,
+    # independently of the integration): to the solver's rtol 1e-8 (1e-6 leaves room).
+    assert T_rot[-1] / T_tr[-1] == pytest.approx(haff["R_hcs"], rel=1e-6)
+    # ... and then follows Haff's law: the ~2 t_0 transient while T_rot/T_tr rises from 0
+    # shifts the time origin by less than t_0, i.e. by < 2 t_0 / t ~ 2% of T_tr at t = 500
+    # = 115 t_0; the law itself (its k) wrong by a few % would already fail.
+    assert T_tr[-1] * (1.0 + t[-1] / haff["t_0"]) ** 2 == pytest.approx(1.0, rel=0.02)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    import matplotlib.image
+
+    assert float(np.std(matplotlib.image.imread(png)[..., :3])) > 0.01  # not blank
 
 
 def test_help_states_units_and_defaults(capsys):

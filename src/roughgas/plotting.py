@@ -91,23 +91,29 @@ def save_rescaled_temperatures(path, series, *, title=None, steady=None, scale_n
 def free_cooling_figure(result, mf_curves, theory: dict, ref: str, *, title=None, engine="?"):
     """Free cooling: T_tr/T_tr(0) and T_rot/T_tr against 1 + t/t_0 (log axes), with Haff's law.
 
-    ``mf_curves`` = (ts, closure -> (T_tr, T_rot)); ``theory`` = closure -> the dict of
-    ``output.free_cooling_theory`` (R_hcs, k, t_0); ``ref`` the closure whose t_0 scales time.
-    Haff's law T_tr(0) / (1 + t/t_0)^2 is the straight line of slope -2 on these axes.
+    ``mf_curves`` = (ts, closure -> (T_tr, T_rot)); ``theory`` = closure -> a dict with
+    R_hcs and t_0 (``output.free_cooling_theory``); ``ref`` the closure whose t_0 scales time.
+    ``result`` None draws the MF curves alone (``roughgas theory --plot`` at xi0 = 0), scaled
+    by the first curve's T_tr(0). Haff's law T_tr(0) / (1 + t/t_0)^2 is the straight line of
+    slope -2 on these axes.
     """
-    t = np.asarray(result.t, dtype=float)
-    T_tr = np.asarray(result.T_tr, dtype=float)
-    T_rot = np.asarray(result.T_rot, dtype=float)
-    t0 = theory[ref]["t_0"]
-    T0 = T_tr[0]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.3), constrained_layout=True)
-    x = 1.0 + (t - t[0]) / t0
-    axes[0].plot(x, T_tr / T0, ".", ms=3, label=f"simulation ({engine})")
-    axes[1].plot(x[T_tr > 0], (T_rot / T_tr)[T_tr > 0], ".", ms=3, label=f"simulation ({engine})")
     ts, curves = mf_curves
+    t0 = theory[ref]["t_0"]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.3), constrained_layout=True)
+    if result is None:
+        T0 = float(np.asarray(next(iter(curves.values()))[0])[0])
+    else:
+        t = np.asarray(result.t, dtype=float)
+        T_tr = np.asarray(result.T_tr, dtype=float)
+        T_rot = np.asarray(result.T_rot, dtype=float)
+        T0 = T_tr[0]
+        x = 1.0 + (t - t[0]) / t0
+        axes[0].plot(x, T_tr / T0, ".", ms=3, label=f"simulation ({engine})")
+        axes[1].plot(x[T_tr > 0], (T_rot / T_tr)[T_tr > 0], ".", ms=3, label=f"simulation ({engine})")
     xs = 1.0 + (ts - ts[0]) / t0
     for i, (closure, (tr, rot)) in enumerate(curves.items()):
-        axes[0].plot(xs, tr / T0, "-", color=f"C{i + 1}", label=f"MF ({closure}), from the run's $t = 0$ state")
+        start = "from the run's $t = 0$ state" if result is not None else f"from $T_{{tr}}(0)$ = {T0:.3g}"
+        axes[0].plot(xs, tr / T0, "-", color=f"C{i + 1}", label=f"MF ({closure}), {start}")
         axes[1].plot(xs, rot / tr, "-", color=f"C{i + 1}", label=f"MF ({closure})")
         axes[1].axhline(theory[closure]["R_hcs"], color=f"C{i + 1}", ls=":", lw=1,
                         label=f"$R_{{hcs}}$ ({closure}) = {theory[closure]['R_hcs']:.3f}")

@@ -49,7 +49,8 @@ def register(sub) -> None:
     c = p.add_argument_group("integrated curves (optional)")
     c.add_argument("--t-end", type=float, help="integrate from t = 0 to this time [time units]")
     c.add_argument("--out", help="CSV file for the curves (columns t,T_tr,T_rot); needs --t-end")
-    c.add_argument("--plot", help="PNG file: T/T^eq against t/t_c; needs --t-end")
+    c.add_argument("--plot", help="PNG file: T/T^eq against t/t_c (at --xi0 0: free cooling against "
+                                   "1 + t/t_0 with Haff's law); needs --t-end")
     c.add_argument("--T0", type=float, default=1.0, help="T_tr(0) > 0 (default 1)")
     c.add_argument("--Trot0", type=float, default=0.0, help="T_rot(0) >= 0 (default 0)")
     c.add_argument("--samples", type=int, default=201, help="number of output times (default 201)")
@@ -87,7 +88,14 @@ def run(args) -> int:
     result["closure"] = args.closure
     result["params"] = {par.short: getattr(args, par.short) for par in PARAMETERS}
     if args.t_end is not None:
-        if args.plot and not (0 < float(ss.T_tr_eq) < np.inf):
+        free_cooling = args.xi0 == 0.0
+        hcs = mf.homogeneous_cooling_state(params, args.closure) if free_cooling else None
+        if args.plot and free_cooling and not hcs["k"] > 0:
+            raise ParameterError(
+                "--plot at xi0 = 0 draws free cooling against 1 + t/t_0 (Haff's law) and needs "
+                "dissipation (Haff's k > 0: r_n < 1 or rough, frictional collisions); use --out for the curves"
+            )
+        if args.plot and not free_cooling and not (0 < float(ss.T_tr_eq) < np.inf):
             # T/T^eq against t/t_c is undefined without a finite steady state (it drew an
             # empty figure): say so instead of writing a blank plot.
             raise ParameterError(
@@ -106,7 +114,19 @@ def run(args) -> int:
                 "steady_state": ss.as_dict(),
             })
             result["curves"] = args.out
-        if args.plot:
+        if args.plot and free_cooling:
+            # the figure of a free-cooling run directory (output.write_run), without simulation
+            from ..plotting import save_free_cooling
+
+            t_0 = 2.0 / (hcs["k"] * math.sqrt(args.T0))  # Haff's time for T_tr(0) = --T0
+            save_free_cooling(
+                args.plot, None, (ts, {args.closure: (np.asarray(curves.T_tr), np.asarray(curves.T_rot))}),
+                {args.closure: {"R_hcs": hcs["R"], "t_0": t_0}}, args.closure,
+                title=(f"$r_n$ = {args.rn:g}, $r_t^m$ = {args.rtm:g}, $\\mu$ = {args.mu:g}, $\\phi$ = {args.phi:g}"),
+            )
+            result["plot"] = args.plot
+            result["haff"] = {"R_hcs": hcs["R"], "k": hcs["k"], "t_0": t_0}
+        elif args.plot:
             from ..plotting import save_rescaled_temperatures
 
             save_rescaled_temperatures(
