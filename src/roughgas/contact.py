@@ -1,4 +1,4 @@
-r"""Soft-sphere contact law: linear spring-dashpot normal force, Cundall-Strack tangential spring.
+r"""Soft-sphere contact law: clipped linear spring-dashpot normal force, two tangential laws.
 
 Two discs of radius a, mass m (pair reduced mass m_eff = m/2), moment of inertia I = q m a^2.
 Pair (i, j), unit normal n from i to j, tangent t = z x n, overlap delta = 2a - |r_j - r_i|,
@@ -30,7 +30,51 @@ For small damping r_n = exp(-pi zeta) = exp(-beta t_n) as in the unclipped law; 
 unclipped law, every r_n in (0, 1] is reached (overdamped for r_n < exp(-2) = 0.135; r_n -> 0
 needs zeta -> inf). ``test_contact.py`` checks this against an independent ODE solution.
 
-Tangential (Cundall-Strack): a scalar spring displacement xi along t per contact, started at
+Tangential, ``tangential_model = "impulse_ratio"`` (the default; ``TANGENTIAL_MODELS``): the
+tangential force is proportional to the normal force actually applied,
+
+    F_t = s lambda F_n,        lambda = -2 eta g_ct0 / ((1 + r_n) g_n0),   s in [0, 1],
+
+with lambda fixed at first touch from the approach velocities (g_n0 > 0, g_ct0, resolved on
+the normal the pair will have at its largest overlap, ``_impulse_ratio``) and the rule's
+r_t = min(r_t^C, r_t^m), eta = q (1 + r_t) / (2 (1 + q)) (``roughgas.collision``). Then
+J_t / J_n = lambda at every step, whatever the shape of F_n(t), so an isolated collision
+returns g_ct' = -r_t' g_ct0 with 1 + r_t' = (1 + r_t)(1 + r_n') / (1 + r_n): the error of r_t
+is that of the normal restitution r_n' (second order in dt / t_n, see ``roughgas.integrator``).
+|lambda| <= mu because r_t >= r_t^C (at r_t = r_t^C, |lambda| = mu exactly), so
+|F_t| <= mu F_n at every step; lambda = 0 for mu = 0, r_t = -1 or a contact that starts
+without approach (g_n0 <= 0).
+
+s < 1 only in contacts that are not binary (three discs, enduring contacts, slip changed by
+another contact). The kick I = F_t dt of one step changes the pair's kinetic energy by
+dW = I g_ct + I^2 / (2 m_t) (exact for that kick: g_ct the slip before it, the half-step one
+of velocity Verlet, m_t = q m_eff / (1 + q) the effective mass of the slip). Each contact
+carries a work budget H, started at the rule's own work W* = -(1 - r_t^2) m_t g_ct0^2 / 2
+(times 1 - BUDGET_SLACK) and lowered by every dW (H = W* - W, W the tangential work done so
+far). With p the slip along the kick before it (p < 0: it brakes) and
+L = sqrt(2 max(H, 0) / m_t), the kick is scaled down (s) so that the slip it leaves along its
+direction is at most (1 - BRAKE_FRACTION) p + L when braking and sqrt(p^2 + L^2) otherwise:
+beyond zero the slip energy m_t p^2 / 2 grows only out of the budget, and a contact whose
+budget is spent brakes at most a quarter of its slip per step.
+Hence
+
+- an isolated contact is never cut in the limit dt -> 0 (its work reaches W* exactly when
+  the slip reaches -r_t g_ct0, the rule's target), and the budget does not depend on F_n;
+- E* = kinetic + k_n delta^2 / 2 + sum over contacts of max(H, 0) never increases through
+  the tangential forces (max(H, 0) is the energy a contact has taken from the slip and may
+  return, up to r_t^2 of the approach slip energy; when a contact opens its leftover budget is
+  dissipated), and no contact ever does net positive tangential work (W <= 0), in any
+  configuration. Two approximations remain, both of order 1 / (steps per contact): dW counts
+  a contact's own kick, not the cross terms with other kicks on the same disc in the same
+  step; and at a full step velocity Verlet's velocities hold half of the last kick while H is
+  charged for all of it, so E* sampled there carries an offset of up to one kick's work
+  (measured: an undriven elastic rough gas at phi = 0.6 keeps E* within 7.7e-3, ending at
+  -6.5e-3, where the Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E* never rises between
+  samples; ``tests/test_impulse_ratio.py``). ``integrator.energy`` reports max(H, 0) as the
+  tangential part of the elastic energy.
+
+Tangential, ``tangential_model = "cundall_strack"`` (LAMMPS/DEM codes' spring, kept for
+comparisons): a scalar spring displacement xi along t per contact, started at
 contact onset, integrated as xi' = g_ct, with force on i ``F_t t``, ``F_t = -k_t xi``, capped at
 |F_t| <= mu F_n; when the cap binds (sliding) xi is reset to the cap, xi = -F_t / k_t. The
 torque on both particles is ``a F_t`` (about z). In 2D the tangent is one-dimensional, so the
@@ -42,9 +86,7 @@ slip), giving g_ct' = -cos(w_t t_f) g_ct with w_t = sqrt(k_t / m_t); hence
 
     k_t = m_t (arccos(-r_t^m) / t_f)^2        (r_t^m = -1: k_t = 0; r_t^m = 1: w_t t_f = pi)
 
-(t_f = t_n for r_n = 1).
-
-Known departures from the hard-sphere rule (measured in benchmarks/contact/):
+(t_f = t_n for r_n = 1). Its departures from the hard-sphere rule (benchmarks/contact/):
 
 - finite mu: the cap reproduces the Coulomb branch r_t^C only approximately (stick-slip
   inside one contact); at r_n = 0.9, r_t^m = 0.4, mu = 0.5 the largest deviation is 0.32 at
@@ -52,6 +94,11 @@ Known departures from the hard-sphere rule (measured in benchmarks/contact/):
 - mu = inf: near-grazing contacts end early (the centripetal g_t^2 / d shortens the normal
   pulse by ~ (g t_n / d) tan gamma), so r_t < r_t^m there; <r_t> = 0.386 for r_t^m = 0.4 at
   g t_n / d = 0.01. Both vanish only as t_n -> 0.
+
+Both laws share the per-pair history slots of ``integrator.State``: ``xi`` holds the spring
+displacement (cundall_strack) or lambda (impulse_ratio), ``budget`` holds H (impulse_ratio;
+0 for cundall_strack). The model is a traced field of ``ContactLaw``, so a vmapped batch may
+mix the two laws without recompiling (both are evaluated, one is selected per pair).
 
 Units: any consistent set (package default: diameter, particle mass, k_B = 1). Stiffnesses are
 force / length, damping force / velocity, times in time units.
@@ -68,6 +115,9 @@ import numpy as np
 from ._validate import ParameterError, check_range
 
 __all__ = [
+    "TANGENTIAL_MODELS",
+    "DEFAULT_TANGENTIAL_MODEL",
+    "tangential_model_code",
     "ContactLaw",
     "PairForces",
     "pair_forces",
@@ -75,6 +125,33 @@ __all__ = [
     "restitution_from_damping_ratio",
     "contact_duration_factor",
 ]
+
+#: Tangential laws, by name; ``ContactLaw.tangential_model`` holds the index (traced).
+TANGENTIAL_MODELS = ("cundall_strack", "impulse_ratio")
+DEFAULT_TANGENTIAL_MODEL = "impulse_ratio"
+_IMPULSE_RATIO = TANGENTIAL_MODELS.index("impulse_ratio")
+
+
+def tangential_model_code(name: str) -> int:
+    """Index of a tangential model name in ``TANGENTIAL_MODELS`` (ParameterError otherwise)."""
+    if name not in TANGENTIAL_MODELS:
+        raise ParameterError(f"tangential_model = {name!r} is not one of {list(TANGENTIAL_MODELS)}")
+    return TANGENTIAL_MODELS.index(name)
+
+
+#: impulse_ratio: a contact's tangential work may reach (1 - BUDGET_SLACK) W* instead of the rule's W*
+#: (module docstring). The slack absorbs the work the turning frame moves between normal and
+#: slip (~ g t_n / d of the slip energy): without it the cap cut binary contacts whose r_t is near
+#: 0 (measured: r_t -0.002 instead of 0.09 at 31 deg, mu = 0.1); a contact still never does net
+#: positive tangential work.
+BUDGET_SLACK = 0.1
+#: impulse_ratio: the largest share of a contact's slip that one step's kick may brake away beyond
+#: what its budget pays for. A binary contact never needs more (its kicks are ~0.08 (1 + r_t)
+#: g_ct0 per step at 20 steps per contact; its slip stays >= |r_t| g_ct0 or the budget is
+#: positive). A guard against contacts that share a disc braking each other's slips past zero;
+#: the tests measured no difference from braking fully (the known cross-term limitation of the
+#: module docstring is not cured by it).
+BRAKE_FRACTION = 0.25
 
 #: Smallest normal restitution accepted: r_n -> 0 needs infinite damping (zeta ~ 1 / (2 sqrt(r_n))).
 MIN_NORMAL_RESTITUTION = 1e-3
@@ -137,6 +214,12 @@ class ContactLaw(eqx.Module):
         friction: Coulomb coefficient mu (inf: no cap; 0: no tangential force).
         mass: particle mass m (m_eff = m/2) [mass].
         inertia_factor: q = I / (m a^2).
+        tangential_model: index into ``TANGENTIAL_MODELS`` (0 cundall_strack, the default of
+            this raw-stiffness constructor; 1 impulse_ratio, the default of
+            ``from_restitution``). Traced, so a batch may mix models.
+        rule_normal_restitution, rule_max_tangential_restitution: r_n and r_t^m of the
+            hard-sphere rule that impulse_ratio reproduces (unused by cundall_strack, whose
+            stiffnesses encode them).
     """
 
     normal_stiffness: jnp.ndarray = eqx.field(converter=jnp.asarray)
@@ -145,6 +228,9 @@ class ContactLaw(eqx.Module):
     friction: jnp.ndarray = eqx.field(converter=jnp.asarray)
     mass: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
     inertia_factor: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0.4)
+    tangential_model: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0)
+    rule_normal_restitution: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
+    rule_max_tangential_restitution: jnp.ndarray = eqx.field(converter=jnp.asarray, default=-1.0)
 
     def __check_init__(self):
         check_range("normal_stiffness (k_n)", self.normal_stiffness, 0.0, math.inf, low_open=True, high_open=True)
@@ -153,6 +239,9 @@ class ContactLaw(eqx.Module):
         check_range("friction (mu)", self.friction, 0.0, math.inf, high_open=True, allow_inf=True)
         check_range("mass", self.mass, 0.0, math.inf, low_open=True, high_open=True)
         check_range("inertia_factor (q)", self.inertia_factor, 0.0, math.inf, low_open=True, high_open=True)
+        check_range("tangential_model", self.tangential_model, 0, len(TANGENTIAL_MODELS) - 1)
+        check_range("rule_normal_restitution (r_n)", self.rule_normal_restitution, 0.0, 1.0)
+        check_range("rule_max_tangential_restitution (r_t^m)", self.rule_max_tangential_restitution, -1.0, 1.0)
 
     # short names for formulas
     @property
@@ -180,6 +269,7 @@ class ContactLaw(eqx.Module):
         contact_time,
         mass=1.0,
         inertia_factor=0.4,
+        tangential_model: str = DEFAULT_TANGENTIAL_MODEL,
     ) -> "ContactLaw":
         """The law whose binary collisions give r_n, and r_t^m when sticking, lasting t_n.
 
@@ -189,12 +279,14 @@ class ContactLaw(eqx.Module):
             friction: mu >= 0 or inf.
             contact_time: t_n > 0, duration of a contact (overlap > 0) [time].
             mass: particle mass m; inertia_factor: q.
+            tangential_model: a name in ``TANGENTIAL_MODELS`` (module docstring).
 
         Returns k_n = m_eff w0^2, gamma_n = 2 m_eff zeta w0 with zeta from r_n (module
         docstring) and w0 = (Theta + 2 zeta) / t_n; k_t = m_t (arccos(-r_t^m) / t_f)^2 with the
         force-pulse duration t_f = Theta / w0.
         Concrete (host) values only: the mapping is solved by bisection in numpy.
         """
+        code = tangential_model_code(tangential_model)
         check_range("normal_restitution (r_n)", normal_restitution, MIN_NORMAL_RESTITUTION, 1.0)
         check_range("max_tangential_restitution (r_t^m)", max_tangential_restitution, -1.0, 1.0)
         check_range("friction (mu)", friction, 0.0, math.inf, high_open=True, allow_inf=True)
@@ -214,7 +306,7 @@ class ContactLaw(eqx.Module):
         m_t = q * m_eff / (1.0 + q)
         t_f = _theta(zeta) / w0
         k_t = m_t * (np.arccos(-np.clip(rtm, -1.0, 1.0)) / t_f) ** 2
-        return cls(k_n, gamma_n, k_t, np.asarray(friction, dtype=float), m, q)
+        return cls(k_n, gamma_n, k_t, np.asarray(friction, dtype=float), m, q, code, r_n, rtm)
 
     # ----- inverses (host-side, concrete values) -----
     def damping_ratio(self):
@@ -252,6 +344,7 @@ class ContactLaw(eqx.Module):
             "t_n": float(self.contact_time()),
             "t_f": float(self.force_time()),
             "damping_ratio": float(self.damping_ratio()),
+            "tangential_model": TANGENTIAL_MODELS[int(self.tangential_model)],
         }
 
 
@@ -261,7 +354,9 @@ class PairForces(eqx.Module):
     Attributes:
         force: force on particle i [force], shape (..., 2) (minus it on j).
         torque: torque on each of i and j about z [force length].
-        xi: tangential spring displacement after this step [length] (0 outside contact).
+        xi: tangential history after this step (0 outside contact): spring displacement
+            [length] (cundall_strack) or the force ratio lambda (impulse_ratio).
+        budget: work budget H after this step [energy] (impulse_ratio; 0 otherwise).
         overlap: delta = 2a - |r_ij| [length] (<= 0 when apart; exactly 0 for padding).
         normal_trial: k_n delta + gamma_n g_n before clipping [force] (its sign change locates
             the end of the force pulse).
@@ -271,12 +366,101 @@ class PairForces(eqx.Module):
     force: jnp.ndarray
     torque: jnp.ndarray
     xi: jnp.ndarray
+    budget: jnp.ndarray
     overlap: jnp.ndarray
     normal_trial: jnp.ndarray
     new_contact: jnp.ndarray
 
 
-def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_prev, trial_prev, radius, dt, valid=True) -> PairForces:
+def _apse_time(law: ContactLaw):
+    """t_f / 2 = Theta(zeta) / (2 w0): time from first touch to the largest overlap [time] (traced).
+
+    (For zeta < 1, delta(t) ~ exp(-beta t) sin(w_d t) peaks at tan(w_d t) = w_d / beta, i.e. at
+    half the force pulse; for zeta >= 1 the same expression is used as an estimate.)
+    """
+    m_eff = 0.5 * law.mass
+    w0 = jnp.sqrt(law.normal_stiffness / m_eff)
+    zeta = law.normal_damping / (2.0 * m_eff * w0)
+    u = 1.0 - zeta**2
+    under = u > 1e-12
+    over = u < -1e-12
+    s = jnp.sqrt(jnp.where(under, u, 1.0))
+    so = jnp.sqrt(jnp.where(over, -u, 1.0))
+    theta = jnp.where(
+        under,
+        2.0 * jnp.arctan2(s, zeta) / s,
+        jnp.where(over, 2.0 * jnp.arctanh(jnp.minimum(so / jnp.where(over, zeta, 2.0), 1.0 - 1e-16)) / so, 2.0),
+    )
+    return 0.5 * theta / w0
+
+
+def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, lam_prev, h_prev,
+                   dt):
+    """F_t, lambda and H of the impulse_ratio law for one step (module docstring).
+
+    lambda and H are set at first touch from the half-step (pre-contact) velocities, resolved
+    on the normal the pair will have at its largest overlap (the apse, half the force pulse
+    after first touch, estimated on straight lines): a contact turns its normal by
+    ~ g_t t_n / d, and the hard-sphere rule the soft collision is compared with lives in the
+    apse frame (the pulse is symmetric about it; first-touch velocities would put r_t 0.07
+    low at 85 deg, g t_n / d = 1e-3). The kick I = lambda F_n dt is scaled by s in [0, 1] so
+    that its work dW = I g_ct + I^2 / (2 m_t) stays within max(H, 0).
+    """
+    from .collision import CollisionRule, tangential_coupling, tangential_restitution
+
+    q = law.inertia_factor
+    r_n = law.rule_normal_restitution
+    m_t = q * 0.5 * law.mass / (1.0 + q)
+    rule = CollisionRule(r_n, law.rule_max_tangential_restitution, law.friction, q)
+    # relative position at the apse on straight lines: r_ij - g tau, tau from now (touch was u dt ago)
+    tau = jnp.maximum(_apse_time(law) - u * dt, 0.0)
+    # no later than the straight-line closest approach (grazing passages shorter than the pulse)
+    gg = jnp.sum(g_half * g_half, axis=-1)
+    t_close = jnp.where(gg > 0, jnp.sum(r_ij * g_half, axis=-1) / jnp.where(gg > 0, gg, 1.0), 0.0)
+    tau = jnp.minimum(tau, jnp.maximum(t_close, 0.0))
+    r_a = r_ij - g_half * tau[..., None]
+    d_a = jnp.sqrt(jnp.maximum(jnp.sum(r_a * r_a, axis=-1), 1e-300))
+    n_a = r_a / d_a[..., None]
+    t_a = jnp.stack([-n_a[..., 1], n_a[..., 0]], axis=-1)
+    g_n_a = jnp.sum(g_half * n_a, axis=-1)
+    g_ct_a = jnp.sum(g_half * t_a, axis=-1) + radius * w_sum_half
+    approach = new & (g_n_a > 0)
+    g_n0 = jnp.where(approach, g_n_a, 1.0)
+    r_t = tangential_restitution(rule, g_n0, g_ct_a)
+    eta = tangential_coupling(r_t, q)
+    lam0 = -2.0 * eta * g_ct_a / ((1.0 + r_n) * g_n0)
+    # |lambda| <= mu holds analytically (r_t >= r_t^C); the clip removes round-off above mu
+    lam0 = jnp.where(approach, jnp.clip(lam0, -law.friction, law.friction), 0.0)
+    h0 = jnp.where(approach, -(1.0 - BUDGET_SLACK) * (1.0 - r_t**2) * 0.5 * m_t * g_ct_a**2, 0.0)
+    lam = jnp.clip(jnp.where(new, lam0, lam_prev), -law.friction, law.friction)
+    h = jnp.where(new, h0, h_prev)
+    kick = lam * f_n * dt
+    # slip along the kick before it (p < 0: the kick brakes) and the largest slip it may leave:
+    # braking to zero is free; beyond zero, or along a slip that already follows the kick, the
+    # slip energy m_t p^2 / 2 may grow only out of the budget. (Not "the largest kick whose own
+    # work fits": a kick reversing g_ct -> -g_ct costs nothing for the pair, but such flips,
+    # repeated every step, couple through the discs' other contacts and injected energy.)
+    sigma = jnp.sign(kick)
+    p = sigma * g_ct_half
+    room = jnp.maximum(h, 0.0)
+    # a braking kick removes at most BRAKE_FRACTION of the slip per step beyond what the budget
+    # pays for: contacts that share a disc each brake their own slip, and full brakes overshoot
+    # together
+    lift = jnp.sqrt(2.0 * room / m_t)
+    p_max = jnp.where(p < 0, (1.0 - BRAKE_FRACTION) * p + lift, jnp.sqrt(p**2 + lift**2))
+    dp = jnp.abs(kick) / m_t
+    s = jnp.where(dp > 0, jnp.clip((p_max - p) / jnp.where(dp > 0, dp, 1.0), 0.0, 1.0), 1.0)
+    a = kick**2 / (2.0 * m_t)
+    b = kick * g_ct_half
+    work = s * b + s * s * a
+    f_t = s * lam * f_n
+    lam = jnp.where(contact, lam, 0.0)
+    h = jnp.where(contact, h - work, 0.0)
+    return f_t, lam, h
+
+
+def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_prev, trial_prev, radius, dt, valid=True,
+                budget_prev=0.0) -> PairForces:
     """Contact forces for a batch of candidate pairs at one time step (pure, jit/vmap-safe).
 
     Args:
@@ -284,9 +468,10 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
         r_ij: r_j - r_i (minimum image) at the new time, shape (P, 2).
         g: v_i - v_j at the new time (predicted), shape (P, 2), for the dashpot.
         g_half, w_sum_half: v_i - v_j (P, 2) and w_i + w_j (P,) at the half step (velocity
-            Verlet), whose contact slip g_ct = g . t + a (w_i + w_j) integrates xi.
-        xi_prev, overlap_prev, trial_prev: the pair's spring, overlap and unclipped normal
-            force at the previous step.
+            Verlet), whose contact slip g_ct = g . t + a (w_i + w_j) integrates xi and is the
+            slip this step's tangential kick acts on.
+        xi_prev, overlap_prev, trial_prev, budget_prev: the pair's tangential history, overlap,
+            unclipped normal force and work budget at the previous step.
         radius: a; dt: the time step; valid: mask of real (not padding) pairs.
 
     Velocity Verlet applies each force sample for dt in total, so the impulse of a contact is
@@ -295,12 +480,13 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
 
     - onset: a contact that started between steps began u dt ago, u = delta / (g_n dt) in
       [0, 1]; the spring starts at xi = g_ct u dt and the dashpot force of the first sample is
-      weighted by (u + 1/2) (the part of the sample's interval inside the contact).
-    - end (tangential spring; the clipped normal force is already continuous there): when the
-      force pulse has ended since the previous step (F_n > 0 then, 0 now), at fraction
-      u_e = T_prev / (T_prev - T) of the step (T: unclipped normal force), the last sample's
-      tangential force should have acted for (u_e + 1/2) dt instead of dt; the difference
-      (u_e - 1/2) F_t,prev is added now.
+      weighted by (u + 1/2) (the part of the sample's interval inside the contact). The
+      impulse_ratio force is proportional to that same weighted F_n.
+    - end (Cundall-Strack spring; the clipped normal force, and so the impulse_ratio force,
+      is already continuous there): when the force pulse has ended since the previous step
+      (F_n > 0 then, 0 now), at fraction u_e = T_prev / (T_prev - T) of the step
+      (T: unclipped normal force), the last sample's tangential force should have acted for
+      (u_e + 1/2) dt instead of dt; the difference (u_e - 1/2) F_t,prev is added now.
     """
     dist2 = jnp.sum(r_ij * r_ij, axis=-1)
     safe = valid & (dist2 > 0)
@@ -333,6 +519,13 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
     ended = pulse_prev & (f_n <= 0) & safe
     u_e = jnp.clip(trial_prev / jnp.where(ended, trial_prev - trial, 1.0), 0.0, 1.0)
     f_t = f_t + jnp.where(ended, (u_e - 0.5) * (-k_t * xi_prev), 0.0)
+    f_t_ir, lam, h = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, xi_prev,
+                                    budget_prev, dt)
+    ratio = law.tangential_model == _IMPULSE_RATIO
+    f_t = jnp.where(ratio, f_t_ir, f_t)
+    xi = jnp.where(ratio, lam, xi)
+    budget = jnp.where(ratio, h, 0.0)
     force = -f_n[..., None] * n + f_t[..., None] * t
     torque = radius * f_t
-    return PairForces(force=force, torque=torque, xi=xi, overlap=overlap, normal_trial=trial, new_contact=new)
+    return PairForces(force=force, torque=torque, xi=xi, budget=budget, overlap=overlap, normal_trial=trial,
+                      new_contact=new)

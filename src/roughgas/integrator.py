@@ -5,7 +5,9 @@ Equations of motion of N discs (mass m, radius a, I = q m a^2) in a periodic box
     m dv_i/dt = sum_j F_ij,        I dw_i/dt = sum_j a F_t,ij        (``roughgas.contact``)
 
 integrated by velocity Verlet (kick dt/2, drift dt, forces, kick dt/2), with the tangential
-spring xi of each contact integrated like a position (xi += g_ct dt with half-step velocities).
+history of each contact (``roughgas.contact``: the Cundall-Strack spring xi, integrated like a
+position, xi += g_ct dt with half-step velocities; or the impulse_ratio law's lambda and work
+budget) carried per pair.
 Velocity Verlet is symplectic and second order for the conservative part (the elastic gas
 conserves energy without drift, ``test_simulate.py``) and needs one force evaluation per step;
 the dashpot uses the predicted velocity v(t + dt) ~ v(t + dt/2) + F(t) dt / (2m). With the
@@ -38,7 +40,7 @@ import jax.numpy as jnp
 
 from . import neighbors as nb
 from ._rng import normals
-from .contact import ContactLaw, pair_forces
+from .contact import TANGENTIAL_MODELS, ContactLaw, pair_forces
 
 __all__ = ["Config", "Params", "State", "make_stepper", "batched_step", "kick", "observables", "energy"]
 
@@ -103,7 +105,8 @@ class State(eqx.Module):
     Attributes:
         position (N, 2) in [0, L); velocity (N, 2); spin (N,) about z.
         force (N, 2), torque (N,): at the current positions (velocity Verlet).
-        pairs: the candidate-pair list; xi (P,), overlap (P,): per-pair spring and overlap
+        pairs: the candidate-pair list; xi (P,), budget (P,), overlap (P,): per-pair tangential
+            history (``roughgas.contact``: spring or force ratio, work budget), overlap
             (contact: overlap > 0) and unclipped normal force ``trial``, carried across
             rebuilds by pair key.
         step: steps since the last ``reset``; collisions: new contacts since then.
@@ -123,6 +126,7 @@ class State(eqx.Module):
     xi: jnp.ndarray
     overlap: jnp.ndarray
     trial: jnp.ndarray
+    budget: jnp.ndarray
     step: jnp.ndarray
     collisions: jnp.ndarray
     max_overlap: jnp.ndarray
@@ -132,7 +136,8 @@ class State(eqx.Module):
     active_peak: jnp.ndarray
 
 
-def pair_sum(cfg: Config, law: ContactLaw, packed, pi, pj, valid, xi_prev, ov_prev, tr_prev, dt, n_rows: int):
+def pair_sum(cfg: Config, law: ContactLaw, packed, pi, pj, valid, xi_prev, ov_prev, tr_prev, dt, n_rows: int,
+             bu_prev=0.0):
     """Contact law on the pairs (pi, pj) of ``packed`` and the per-particle sums.
 
     ``packed`` rows are [x, y, v_pred x, v_pred y, w_pred, v_half x, v_half y, w_half] (one
@@ -144,7 +149,7 @@ def pair_sum(cfg: Config, law: ContactLaw, packed, pi, pj, valid, xi_prev, ov_pr
     b = packed[pj]
     r_ij = nb.minimum_image(b[:, 0:2] - a[:, 0:2], cfg.box)
     out = pair_forces(law, r_ij, a[:, 2:4] - b[:, 2:4], a[:, 5:7] - b[:, 5:7], a[:, 7] + b[:, 7],
-                      xi_prev, ov_prev, tr_prev, cfg.radius, dt, valid)
+                      xi_prev, ov_prev, tr_prev, cfg.radius, dt, valid, bu_prev)
     contrib = jnp.concatenate([out.force, out.torque[:, None]], axis=1)
     other = jnp.concatenate([-out.force, out.torque[:, None]], axis=1)
     acc = jnp.zeros((n_rows, 3), packed.dtype).at[pi].add(contrib, indices_are_sorted=True).at[pj].add(other)
@@ -189,10 +194,11 @@ def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
         xi_prev = jnp.where(in_buf, s.xi[idx], 0.0)
         ov_prev = jnp.where(in_buf, s.overlap[idx], 0.0)
         tr_prev = jnp.where(in_buf, s.trial[idx], 0.0)
+        bu_prev = jnp.where(in_buf, s.budget[idx], 0.0)
     else:
         pi, pj, valid = p.i, p.j, p.valid
-        xi_prev, ov_prev, tr_prev = s.xi, s.overlap, s.trial
-    acc, out = pair_sum(cfg, params.law, packed, pi, pj, valid, xi_prev, ov_prev, tr_prev, dt, cfg.n)
+        xi_prev, ov_prev, tr_prev, bu_prev = s.xi, s.overlap, s.trial, s.budget
+    acc, out = pair_sum(cfg, params.law, packed, pi, pj, valid, xi_prev, ov_prev, tr_prev, dt, cfg.n, bu_prev)
     new = jnp.sum(out.new_contact, dtype=s.collisions.dtype) if count else jnp.zeros((), s.collisions.dtype)
     if cfg.active_capacity > 0:
         # padding entries carry index n_pairs: out of bounds, dropped by the scatter
@@ -200,10 +206,12 @@ def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
         xi = zeros.at[idx].set(out.xi, mode="drop")
         ov = zeros.at[idx].set(jnp.maximum(out.overlap, 0.0), mode="drop")
         tr = zeros.at[idx].set(jnp.where(out.overlap > 0, out.normal_trial, 0.0), mode="drop")
+        bu = zeros.at[idx].set(out.budget, mode="drop")
     else:
         xi, ov, tr = out.xi, jnp.maximum(out.overlap, 0.0), jnp.where(out.overlap > 0, out.normal_trial, 0.0)
+        bu = out.budget
     return eqx.tree_at(
-        lambda z: (z.force, z.torque, z.xi, z.overlap, z.trial, z.collisions, z.max_overlap, z.overflow),
+        lambda z: (z.force, z.torque, z.xi, z.overlap, z.trial, z.budget, z.collisions, z.max_overlap, z.overflow),
         s,
         (
             acc[:, 0:2],
@@ -211,6 +219,7 @@ def _forces(cfg: Config, params: Params, s: State, count: bool = True) -> State:
             xi,
             ov,
             tr,
+            bu,
             s.collisions + new,
             jnp.maximum(s.max_overlap, jnp.max(out.overlap) / (2.0 * cfg.radius)),
             overflow,
@@ -238,11 +247,11 @@ def _rebuild(cfg: Config, s: State) -> State:
     # pairs with history are touching (or just ended): bounded by the active-pair buffer or a
     # window's subsystem; an overflow re-allocates like any other
     cap = max(cfg.active_capacity, cfg.window_pairs) if cfg.active_capacity > 0 else None
-    xi, overlap, trial, lost = nb.carry(s.pairs.key, new.key, s.xi, s.overlap, s.trial, capacity=cap)
+    xi, overlap, trial, budget, lost = nb.carry(s.pairs.key, new.key, s.xi, s.overlap, s.trial, s.budget, capacity=cap)
     return eqx.tree_at(
-        lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.overflow, z.rebuilds),
+        lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.budget, z.overflow, z.rebuilds),
         s,
-        (new, xi, overlap, trial, s.overflow | new.overflow | lost, s.rebuilds + 1),
+        (new, xi, overlap, trial, budget, s.overflow | new.overflow | lost, s.rebuilds + 1),
     )
 
 
@@ -274,6 +283,7 @@ def make_stepper(cfg: Config):
             xi=jnp.zeros((p,), dtype),
             overlap=jnp.zeros((p,), dtype),
             trial=jnp.zeros((p,), dtype),
+            budget=jnp.zeros((p,), dtype),
             step=jnp.zeros((), jnp.int64),
             collisions=jnp.zeros((), jnp.int64),
             max_overlap=jnp.zeros((), dtype),
@@ -307,16 +317,16 @@ def batched_rebuild_if(cfg: Config, need, s: State) -> State:
 
     The cond carries only what a rebuild changes (copying the whole state costs ~1/3 step).
     """
-    part = (s.pairs, s.xi, s.overlap, s.trial, s.overflow, s.rebuilds)
+    part = (s.pairs, s.xi, s.overlap, s.trial, s.budget, s.overflow, s.rebuilds)
 
     def rebuild(pos, part):
-        z = eqx.tree_at(lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.overflow, z.rebuilds), s, part)
+        z = eqx.tree_at(lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.budget, z.overflow, z.rebuilds), s, part)
         z = eqx.tree_at(lambda z: z.position, z, pos)
         r = jax.vmap(lambda y: _rebuild(cfg, y))(z)
-        return (r.pairs, r.xi, r.overlap, r.trial, r.overflow, r.rebuilds)
+        return (r.pairs, r.xi, r.overlap, r.trial, r.budget, r.overflow, r.rebuilds)
 
     part = jax.lax.cond(need, rebuild, lambda pos, part: part, s.position, part)
-    return eqx.tree_at(lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.overflow, z.rebuilds), s, part)
+    return eqx.tree_at(lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.budget, z.overflow, z.rebuilds), s, part)
 
 
 def kick(cfg: Config, s: State, params: Params, key) -> State:
@@ -362,14 +372,20 @@ def observables(cfg: Config, s: State, params: Params | None = None) -> dict:
 def energy(cfg: Config, params: Params, s: State) -> dict:
     """Kinetic (translational, rotational) and elastic energies, total momentum (one system).
 
-    Elastic: k_n delta^2 / 2 per contact plus k_t xi^2 / 2 for the tangential springs [energy].
+    Elastic: k_n delta^2 / 2 per contact plus the tangential part [energy]: k_t xi^2 / 2 for
+    the Cundall-Strack springs, max(H, 0) (the energy a contact may still return) for the
+    impulse_ratio law (``roughgas.contact``). kinetic + elastic never increases through the
+    tangential forces of either law (up to the integrator's error).
     """
     p = s.pairs
     r_ij = nb.minimum_image(s.position[p.j] - s.position[p.i], cfg.box)
     delta = jnp.where(p.valid, 2.0 * cfg.radius - jnp.sqrt(jnp.sum(r_ij * r_ij, axis=-1)), 0.0)
     delta = jnp.maximum(delta, 0.0)
     law = params.law
-    e_el = 0.5 * law.normal_stiffness * jnp.sum(delta**2) + 0.5 * law.tangential_stiffness * jnp.sum(s.xi**2)
+    spring = 0.5 * law.tangential_stiffness * jnp.sum(s.xi**2)
+    stored = jnp.sum(jnp.maximum(s.budget, 0.0))
+    e_tan = jnp.where(law.tangential_model == TANGENTIAL_MODELS.index("impulse_ratio"), stored, spring)
+    e_el = 0.5 * law.normal_stiffness * jnp.sum(delta**2) + e_tan
     return {
         "kinetic_translational": 0.5 * cfg.mass * jnp.sum(s.velocity**2),
         "kinetic_rotational": 0.5 * cfg.inertia * jnp.sum(s.spin**2),

@@ -91,7 +91,7 @@ def window_try(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int):
     r = nb.minimum_image(s.position[p.j] - s.position[p.i], cfg.box)
     u = s.velocity[p.j] - s.velocity[p.i]
     approach = jnp.where(p.valid, _closest_approach(r, u, horizon), jnp.inf)
-    history = (s.overlap > 0) | (s.xi != 0) | (s.trial != 0)
+    history = (s.overlap > 0) | (s.xi != 0) | (s.trial != 0) | (s.budget != 0)
     seed_pair = p.valid & ((approach < diameter) | history)
     forced = jnp.any(s.force != 0, axis=-1) | (s.torque != 0)
     contact_speed = jnp.sqrt(jnp.sum(u * u, axis=-1)) + cfg.radius * (jnp.abs(s.spin[p.i]) + jnp.abs(s.spin[p.j]))
@@ -116,6 +116,7 @@ def window_try(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int):
     xi = jnp.where(in_buf, s.xi[pc], 0.0)
     ov = jnp.where(in_buf, s.overlap[pc], 0.0)
     tr = jnp.where(in_buf, s.trial[pc], 0.0)
+    bu = jnp.where(in_buf, s.budget[pc], 0.0)
 
     # the subsystem, one spare row (index a_cap) for the padding pairs
     ac = jnp.minimum(act_idx, n - 1)
@@ -129,13 +130,13 @@ def window_try(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int):
     law = params.law
 
     def fine(_, c):
-        x, v, w, f, tq, xi, ov, tr, dev, new, max_ov = c
+        x, v, w, f, tq, xi, ov, tr, bu, dev, new, max_ov = c
         v = v + f * (0.5 * dt / m)
         w = w + tq * (0.5 * dt / inertia)
         dev = jnp.maximum(dev, jnp.sum((v - v0) ** 2, axis=-1))
         x = x + v * dt
         packed = ig.pack(x, v, w, f, tq, dt, m, inertia)
-        acc, out = ig.pair_sum(cfg, law, packed, li, lj, in_buf, xi, ov, tr, dt, a_cap + 1)
+        acc, out = ig.pair_sum(cfg, law, packed, li, lj, in_buf, xi, ov, tr, dt, a_cap + 1, bu)
         f, tq = acc[:, 0:2], acc[:, 2]
         v = v + f * (0.5 * dt / m)
         w = w + tq * (0.5 * dt / inertia)
@@ -143,13 +144,14 @@ def window_try(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int):
         new = new + jnp.sum(out.new_contact, dtype=new.dtype)
         max_ov = jnp.maximum(max_ov, jnp.max(out.overlap))
         xi = out.xi
+        bu = out.budget
         tr = jnp.where(out.overlap > 0, out.normal_trial, 0.0)
         ov = jnp.maximum(out.overlap, 0.0)
-        return x, v, w, f, tq, xi, ov, tr, dev, new, max_ov
+        return x, v, w, f, tq, xi, ov, tr, bu, dev, new, max_ov
 
     zero_n = jnp.zeros((a_cap + 1,), x.dtype)
-    init = (x, v, w, f, tq, xi, ov, tr, zero_n, jnp.zeros((), s.collisions.dtype), jnp.zeros((), x.dtype))
-    x, v, w, f, tq, xi, ov, tr, dev, new, max_ov = jax.lax.fori_loop(0, n_steps, fine, init)
+    init = (x, v, w, f, tq, xi, ov, tr, bu, zero_n, jnp.zeros((), s.collisions.dtype), jnp.zeros((), x.dtype))
+    x, v, w, f, tq, xi, ov, tr, bu, dev, new, max_ov = jax.lax.fori_loop(0, n_steps, fine, init)
 
     def put(full, part):
         return full.at[act_idx].set(part[:a_cap], mode="drop")
@@ -158,7 +160,7 @@ def window_try(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int):
     position = position - cfg.box * jnp.floor(position / cfg.box)
     zeros_p = jnp.zeros((n_pairs,), s.xi.dtype)
     new_state = eqx.tree_at(
-        lambda z: (z.position, z.velocity, z.spin, z.force, z.torque, z.xi, z.overlap, z.trial,
+        lambda z: (z.position, z.velocity, z.spin, z.force, z.torque, z.xi, z.overlap, z.trial, z.budget,
                    z.step, z.collisions, z.max_overlap, z.active_peak),
         s,
         (
@@ -170,6 +172,7 @@ def window_try(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int):
             zeros_p.at[pair_idx].set(xi, mode="drop"),
             zeros_p.at[pair_idx].set(ov, mode="drop"),
             zeros_p.at[pair_idx].set(tr, mode="drop"),
+            zeros_p.at[pair_idx].set(bu, mode="drop"),
             s.step + n_steps,
             s.collisions + new,
             jnp.maximum(s.max_overlap, max_ov / diameter),

@@ -387,14 +387,16 @@ class _Engine:
         self.laws = [
             ContactLaw.from_restitution(
                 s.collision.normal_restitution, s.collision.max_tangential_restitution, s.collision.friction,
-                plan.contact_time, p.mass, p.inertia_factor,
+                plan.contact_time, p.mass, p.inertia_factor, s.collision.tangential_model,
             )
             for s in scenes
         ]
-        law_eq = ContactLaw.from_restitution(1.0, -1.0, math.inf, plan.contact_time, p.mass, p.inertia_factor)
-        self.law_eq = law_eq
+        # elastic smooth gas: both tangential laws exert no force (k_t = 0; lambda = 0)
+        laws_eq = [ContactLaw.from_restitution(1.0, -1.0, math.inf, plan.contact_time, p.mass, p.inertia_factor,
+                                               s.collision.tangential_model) for s in scenes]
+        self.law_eq = laws_eq[0]
         kdt = plan.kick_interval * plan.dt
-        self.params_eq = _stack([ig.Params(law_eq, 0.0, plan.dt, kdt) for _ in scenes])
+        self.params_eq = _stack([ig.Params(law_eq, 0.0, plan.dt, kdt) for law_eq in laws_eq])
         self.params_run = _stack([ig.Params(law, s.driving.xi0, plan.dt, kdt) for law, s in zip(self.laws, scenes)])
         self.keys = jnp.stack([_drive_key(s.protocol.seed) for s in scenes])
 
@@ -556,18 +558,19 @@ def _pad_pairs(state: ig.State, capacity: int) -> ig.State:
         (pad(state.pairs.i, n - 1), pad(state.pairs.j, n - 1), pad(state.pairs.key, n * n)),
     )
     return eqx.tree_at(
-        lambda z: (z.pairs, z.xi, z.overlap, z.trial),
+        lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.budget),
         state,
-        (pairs, pad(state.xi, 0.0), pad(state.overlap, 0.0), pad(state.trial, 0.0)),
+        (pairs, pad(state.xi, 0.0), pad(state.overlap, 0.0), pad(state.trial, 0.0), pad(state.budget, 0.0)),
     )
 
 
 def _switch_on(state: ig.State) -> ig.State:
-    """t = 0: reset step and collision counters and the tangential springs (k_t was 0)."""
+    """t = 0: reset step and collision counters and the tangential history (it was 0: r_t^m = -1)."""
     return eqx.tree_at(
-        lambda z: (z.step, z.collisions, z.xi),
+        lambda z: (z.step, z.collisions, z.xi, z.budget),
         state,
-        (jnp.zeros_like(state.step), jnp.zeros_like(state.collisions), jnp.zeros_like(state.xi)),
+        (jnp.zeros_like(state.step), jnp.zeros_like(state.collisions), jnp.zeros_like(state.xi),
+         jnp.zeros_like(state.budget)),
     )
 
 

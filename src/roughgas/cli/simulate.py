@@ -33,6 +33,9 @@ def register(sub) -> None:
     p.add_argument("--stepping", choices=("windowed", "uniform"),
                    help="override [numerics] stepping of the soft engine: windowed (default: fine steps only "
                         "near contacts, same trajectory) or uniform (every disc every step)")
+    p.add_argument("--tangential-model", metavar="MODEL",
+                   help="override [collision] tangential_model of the soft engine: impulse_ratio (default: binary "
+                        "contacts return the hard-sphere rule) or cundall_strack (the DEM spring with Coulomb cap)")
     p.add_argument("--engine", choices=sorted(ENGINES), default="soft",
                    help="soft: soft-sphere DEM (default); dsmc: direct simulation Monte Carlo")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
@@ -57,7 +60,8 @@ def scene_with_overrides(args):
 
     scene = load_scene(args.scene)
     overrides = {"particles.N": args.N, "protocol.duration": args.duration, "protocol.seed": args.seed,
-                 "numerics.stepping": getattr(args, "stepping", None)}
+                 "numerics.stepping": getattr(args, "stepping", None),
+                 "collision.tangential_model": getattr(args, "tangential_model", None)}
     overrides = {k: v for k, v in overrides.items() if v is not None}
     return scene.replace(**overrides) if overrides else scene
 

@@ -3,7 +3,8 @@
 A scene file has five tables (units: diameter, particle mass, k_B = 1 unless given)::
 
     [particles]  N, area_fraction, diameter = 1, mass = 1, inertia_factor = 0.4
-    [collision]  normal_restitution, max_tangential_restitution, friction = "inf"
+    [collision]  normal_restitution, max_tangential_restitution, friction = "inf",
+                 tangential_model = "impulse_ratio"   # soft contact: or "cundall_strack"
     [driving]    xi0 = 1                  # Gaussian kicks dv = xi0 sqrt(dt) N(0,1) per component
     [protocol]   initial_temperature = 1, equilibration_time = 5, duration = 20,
                  sample_interval = 0.1, seed = 0, initial_spin_temperature = 0
@@ -60,12 +61,16 @@ class Collision:
     normal_restitution: float
     max_tangential_restitution: float
     friction: float = math.inf
+    #: soft-sphere tangential law (roughgas.contact.TANGENTIAL_MODELS); hard-sphere engines
+    #: apply the rule itself and ignore it
+    tangential_model: str = "impulse_ratio"
 
     _checks = {
         "normal_restitution": _num(0.0, 1.0),
         "max_tangential_restitution": _num(-1.0, 1.0),
         "friction": _num(0.0, math.inf, hi_open=True, inf=True),
     }
+    _choices = {"tangential_model": ("impulse_ratio", "cundall_strack")}
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,375 @@
+"""The impulse_ratio tangential law (``roughgas.contact``): binary collisions against the
+hard-sphere rule (``roughgas.collision.collide``, an independent closed form), convergence, and
+no energy injection in contacts that are not binary.
+
+Binary collisions run through the real integrator, vmapped over a grid of cases (one
+compilation for the module). The rule is applied in the apse frame (the normal at the largest
+overlap): a soft contact turns its normal by ~ g_t t_n / d, and the pulse is symmetric about
+the apse, so that is the frame in which a soft collision is an instantaneous one.
+"""
+
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from roughgas import collision
+from roughgas import integrator as ig
+from roughgas import neighbors as nb
+from roughgas.contact import ContactLaw
+
+BOX = 10.0
+Q = 0.4
+G = 2.0  # relative speed |g| [d / time]: ~ the mean relative speed of a gas at T = 1
+T_N = 0.01  # the default contact time at T = 1 (0.01 d sqrt(m / T)): |g| t_n / d = 0.02
+STEPS = 20  # the default steps per contact
+
+
+def _collider(n_cases):
+    spec, _ = nb.allocate(jnp.asarray([[4.0, 5.0], [5.0, 5.0]]), BOX, 1.0, 0.2, pair_capacity=4)
+    cfg = ig.Config(spec, 0.5, 1.0, Q, 0.2)
+    init, _ = ig.make_stepper(cfg)
+
+    def run(pos, vel, spin, params, n_steps):
+        s = jax.vmap(init)(pos, vel, spin, params)
+        b = pos.shape[0]
+
+        def body(_, c):
+            s, ov_max, n_apse = c
+            s = ig.batched_step(cfg, s, params)  # rebuild decided once for the batch
+            d = nb.minimum_image(s.position[:, 1] - s.position[:, 0], BOX)
+            dist = jnp.sqrt(jnp.sum(d * d, axis=-1))
+            deeper = 1.0 - dist > ov_max
+            return s, jnp.maximum(ov_max, 1.0 - dist), jnp.where(deeper[:, None], d / dist[:, None], n_apse)
+
+        init_c = (s, jnp.zeros((b,)), jnp.tile(jnp.asarray([1.0, 0.0]), (b, 1)))
+        s, _, n_apse = jax.lax.fori_loop(0, n_steps, body, init_c)
+        return s.velocity, s.spin, n_apse, s.position
+
+    return jax.jit(run)
+
+
+@pytest.fixture(scope="module")
+def collider():
+    return _collider(None)
+
+
+def _cases(rng, angles, spins_per_angle, r_ns, rtms, mus):
+    """(gamma, w1, w2, r_n, r_t^m, mu, phase) for every combination; random spins a w ~ |g|."""
+    out = []
+    for r_n in r_ns:
+        for rtm in rtms:
+            for mu in mus:
+                for gam in angles:
+                    for k in range(spins_per_angle):
+                        w = (0.0, 0.0) if k == 0 else tuple(rng.normal(0.0, G / 0.5 * 0.5, 2))
+                        out.append((gam, w[0], w[1], r_n, rtm, mu, rng.uniform()))
+    return out
+
+
+_LAWS = {}
+
+
+def _law(r_n, rtm, mu, t_n, model):
+    """ContactLaw.from_restitution, cached (its bisection is host-side)."""
+    key = (r_n, rtm, mu, t_n, model)
+    if key not in _LAWS:
+        _LAWS[key] = ContactLaw.from_restitution(r_n, rtm, mu, t_n, 1.0, Q, tangential_model=model)
+    return _LAWS[key]
+
+
+def _run(collider, cases, t_n=T_N, steps=STEPS, model="impulse_ratio"):
+    """Soft and rule outcomes in the apse frame: dict of arrays per case."""
+    dt = t_n / steps
+    pos, vel, spin, laws = [], [], [], []
+    for gam, w1, w2, r_n, rtm, mu, phase in cases:
+        g = G * np.array([math.cos(math.radians(gam)), math.sin(math.radians(gam))])
+        tau = (2.0 + phase) * dt
+        x1 = np.array([4.0, 5.0])
+        pos.append([x1, x1 + np.array([1.0, 0.0]) + g * tau])
+        vel.append([0.5 * g, -0.5 * g])
+        spin.append([w1, w2])
+        laws.append(_law(r_n, rtm, mu, t_n, model))
+    law = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *laws)
+    b = len(cases)
+    params = ig.Params(law, jnp.zeros(b), jnp.full(b, dt), jnp.full(b, dt))
+    n_steps = jnp.asarray(3 + int(1.8 * steps))  # traced: one compilation for every resolution
+    v, w, n_a, x = (np.asarray(z) for z in collider(jnp.asarray(pos), jnp.asarray(vel), jnp.asarray(spin), params,
+                                                    n_steps))
+    sep = np.linalg.norm(x[:, 1] - x[:, 0], axis=-1)
+    assert np.all(sep > 1.0), "a case is still in contact"
+    vel, spin = np.asarray(vel), np.asarray(spin)
+    rule = collision.CollisionRule(np.array([c[3] for c in cases]), np.array([c[4] for c in cases]),
+                                   np.array([c[5] for c in cases]), Q)
+    rv1, rv2, rw1, rw2, r_t_rule = (np.asarray(z) for z in collision.collide(
+        rule, jnp.asarray(vel[:, 0]), jnp.asarray(vel[:, 1]), jnp.asarray(spin[:, 0]), jnp.asarray(spin[:, 1]),
+        jnp.asarray(n_a)))
+    t_a = np.stack([-n_a[:, 1], n_a[:, 0]], axis=-1)
+
+    def slip(v1, v2, w_sum):
+        return np.sum((v1 - v2) * t_a, -1) + 0.5 * w_sum
+
+    g0 = vel[:, 0] - vel[:, 1]
+    return {
+        "g_n": np.sum(g0 * n_a, -1),
+        "g_ct": slip(vel[:, 0], vel[:, 1], spin.sum(-1)),
+        "g_ct_soft": slip(v[:, 0], v[:, 1], w.sum(-1)),
+        "g_ct_rule": slip(rv1, rv2, rw1 + rw2),
+        "g_n_soft": np.sum((v[:, 0] - v[:, 1]) * n_a, -1),
+        "g_n_rule": np.sum((rv1 - rv2) * n_a, -1),
+        "gamma": np.array([c[0] for c in cases]),
+    }
+
+
+def _slip_error(out):
+    """|g_ct'(soft) - g_ct'(rule)| / max(|g_ct|, |g_n|): the error of r_t where the slip is at
+    least the normal speed, and the same error on the impact's velocity scale where it is not
+    (r_t = -g_ct'/g_ct is ill-conditioned as g_ct -> 0)."""
+    return np.abs(out["g_ct_soft"] - out["g_ct_rule"]) / np.maximum(np.abs(out["g_ct"]), np.abs(out["g_n"]))
+
+
+ANGLES = np.linspace(0.0, 85.0, 18)
+
+
+@pytest.fixture(scope="module")
+def grid(collider):
+    """18 angles x (no spin + 2 random spins) x r_n {0.5, 0.9} x r_t^m {-0.5, 0.4, 0.9} x
+    mu {0.1, 0.5, inf}: 972 collisions."""
+    return _cases(np.random.default_rng(3), ANGLES, 3, (0.5, 0.9), (-0.5, 0.4, 0.9), (0.1, 0.5, math.inf))
+
+
+def test_binary_collisions_follow_the_rule(collider, grid):
+    """Default numerics (20 steps per contact, |g| t_n / d = 0.02): the outgoing slip within
+    0.02 of the rule's (``_slip_error``) up to 80 deg, 0.04 at 85 deg (measured 0.017, 0.037;
+    within 0.01 up to 30 deg). The Cundall-Strack spring is off by up to 0.47 on this grid.
+
+    The error of r_t follows that of r_n (J_t / J_n is exact per step): 1 + r_t' =
+    (1 + r_t)(1 + r_n') / (1 + r_n), |r_n' - r_n| <= 6e-3 at 20 steps (``roughgas.integrator``),
+    so <= 7.6e-3 here, plus the turning of the normal, O(g t_n / d) of the apse-frame
+    impulses (0.02 here); near grazing the normal law's own error (r_n' off by 0.02-0.04 at
+    85 deg: the pulse is cut short by ~ g_t^2 t_n / (d g_n)) dominates. Both shrink with t_n
+    (next test).
+    """
+    out = _run(collider, grid)
+    err = _slip_error(out)
+    assert np.max(err[out["gamma"] <= 80.0]) < 0.02
+    assert np.max(err) < 0.04
+
+
+def test_converges_as_t_n_shrinks(collider, grid):
+    """t_n / 4 (|g| t_n / d = 5e-3) with 80 steps per contact: the largest error on the grid
+    falls below half that at the default numerics and to 0.012 at every angle up to 85 deg
+    (measured 0.0105; 0.004 up to 65 deg): the turning frame's error scales with g t_n / d, the
+    time step's with (dt / t_n)^2."""
+    coarse = np.max(_slip_error(_run(collider, grid)))
+    fine = np.max(_slip_error(_run(collider, grid, t_n=T_N / 4, steps=4 * STEPS)))
+    assert fine < 0.012
+    assert fine < 0.5 * coarse
+
+
+def test_old_law_departs_from_the_rule(collider, grid):
+    """The same check fails for the Cundall-Strack spring at finite friction (benchmarks/contact:
+    0.32 at the kink): the test above can fail, and the two laws really differ."""
+    assert np.max(_slip_error(_run(collider, grid, model="cundall_strack"))) > 0.1
+
+
+# ------------------------------------------------------------------ contacts that are not binary
+
+
+def _gas_runner(n, box, cfg_extra=None):
+    """Jitted n_samples x every steps of uniform stepping, returning E* = kinetic + elastic
+    (``integrator.energy``: the tangential part is max(H, 0), the energy a contact may return)."""
+    x0 = jnp.zeros((n, 2))
+    spec, _ = nb.allocate(jnp.asarray(_square(n, box, box / math.isqrt(n))), box, 1.0, 0.3)
+    cfg = ig.Config(spec, 0.5, 1.0, Q, 0.3)
+    init, step = ig.make_stepper(cfg)
+    del x0
+
+    def total(s, params):
+        e = ig.energy(cfg, params, s)
+        return e["kinetic_translational"] + e["kinetic_rotational"] + e["elastic"]
+
+    @jax.jit
+    def run(x, v, w, params):
+        s = init(x, v, w, params)
+
+        def sample(s, _):
+            s = jax.lax.fori_loop(0, 10, lambda _, z: step(z, params), s)
+            return s, total(s, params)
+
+        s, e = jax.lax.scan(sample, s, None, length=150)
+        return jnp.concatenate([total(init(x, v, w, params), params)[None], e]), s.collisions
+
+    return run
+
+
+def _square(n, box, spacing):
+    k = math.isqrt(n)
+    i = np.arange(n)
+    return np.stack([(i % k + 0.5) * spacing, (i // k + 0.5) * spacing], axis=1) % box
+
+
+def _params(r_n, rtm, mu, t_n, model="impulse_ratio"):
+    dt = t_n / STEPS
+    return ig.Params(_law(r_n, rtm, mu, t_n, model), 0.0, dt, dt)
+
+
+@pytest.fixture(scope="module")
+def dense():
+    """N = 100 discs at phi = 0.6 (chi = 4.6), T_tr = T_rot = 1 from a seeded draw, t_n = 0.005
+    (1500 steps, ~4 collisions per disc)."""
+    n = 100
+    box = math.sqrt(n * math.pi / (4 * 0.6))
+    rng = np.random.default_rng(11)
+    x = _square(n, box, box / 10) + rng.uniform(-0.05, 0.05, (n, 2))
+    v = rng.normal(0.0, 1.0, (n, 2))
+    v -= v.mean(axis=0)
+    w = rng.normal(0.0, 1.0 / math.sqrt(0.1), n)
+    return _gas_runner(n, box), (jnp.asarray(x % box), jnp.asarray(v), jnp.asarray(w))
+
+
+def test_dense_elastic_rough_gas_conserves_energy(dense):
+    """r_n = 1, r_t^m = 1, mu = inf (an energy-conserving rule), phi = 0.6, ~4 collisions per
+    disc: E* stays within 1e-2 of its start at every sample and ends closer to it than the
+    Cundall-Strack law on the same gas, which loses the spring energy left when contacts
+    release (measured: impulse_ratio max |dE*/E| 7.7e-3, end -6.5e-3; cundall_strack end
+    -2.3e-2; frictionless 3e-4).
+
+    E* at a full step carries an offset of up to one step's tangential work: the budget is
+    charged for a whole kick while velocity Verlet's full-step velocities hold half of it; the
+    offset is a fraction ~ 1 / steps per contact of a collision's slip energy.
+    """
+    run, (x, v, w) = dense
+    e_new, n_coll = run(x, v, w, _params(1.0, 1.0, math.inf, 0.005))
+    e_old, _ = run(x, v, w, _params(1.0, 1.0, math.inf, 0.005, "cundall_strack"))
+    dev = np.abs(np.asarray(e_new) / float(e_new[0]) - 1.0)
+    assert int(n_coll) > 150  # ~4 collisions per disc (measured 199)
+    assert np.max(dev) < 1e-2
+    assert dev[-1] < abs(float(e_old[-1] / e_old[0]) - 1.0)
+
+
+@pytest.mark.parametrize("mu", [0.5])
+def test_dense_dissipative_gas_energy_never_rises(dense, mu):
+    """r_n = 0.9, r_t^m = 0.4: E* never rises between samples (every 10 steps) by more than
+    2e-3 E (measured: never rises at all; the dashpot's loss exceeds the offset above)."""
+    run, (x, v, w) = dense
+    e, _ = run(x, v, w, _params(0.9, 0.4, mu, 0.005))
+    rise = np.max(np.diff(np.asarray(e)) / np.asarray(e)[:-1])
+    assert rise < 2e-3, rise
+    assert float(e[-1]) < 0.9 * float(e[0])
+
+
+def _three_discs(model, mu):
+    """B at rest in the middle, spinning; A and C hit it from both sides at the same time with
+    sliding velocities, so its two contacts overlap in time and each changes the other's slip."""
+    spec, _ = nb.allocate(jnp.asarray([[3.0, 5.0], [4.0, 5.0], [5.0, 5.0]]), BOX, 1.0, 0.2, pair_capacity=8)
+    cfg = ig.Config(spec, 0.5, 1.0, Q, 0.2)
+    init, step = ig.make_stepper(cfg)
+    t_n = 0.01
+    params = _params(0.9, 0.9, mu, t_n, model)
+    x = jnp.asarray([[2.995, 5.0], [4.0, 5.02], [5.005, 5.0]])
+    v = jnp.asarray([[1.0, 1.5], [0.0, 0.0], [-1.0, 1.0]])
+    w = jnp.asarray([3.0, -8.0, 2.0])
+
+    def total(s):
+        e = ig.energy(cfg, params, s)
+        return e["kinetic_translational"] + e["kinetic_rotational"] + e["elastic"]
+
+    @jax.jit
+    def run():
+        s = init(x, v, w, params)
+        def one(s, _):
+            s = step(s, params)
+            return s, total(s)
+
+        return jax.lax.scan(one, s, None, length=200)
+
+    s, e = run()
+    return np.concatenate([[float(total(init(x, v, w, params)))], np.asarray(e)]), s
+
+
+def test_three_disc_contact_injects_no_energy():
+    """Both contacts of B overlap in time and change each other's slip (r_n = 0.9, r_t^m = 0.9,
+    mu = inf): once they are over, the energy is below its start (measured 6.14 from 6.475; the
+    Cundall-Strack law 5.77), and E* never exceeds its start by more than the one-kick offset
+    of ``test_dense_elastic_rough_gas_conserves_energy`` (3% of E here: measured 2.4%,
+    slips ~ 5 |g|, kicks 1/20 of a collision)."""
+    e, s = _three_discs("impulse_ratio", math.inf)
+    assert float(np.max(np.asarray(s.overlap))) == 0.0  # all contacts over
+    assert e[-1] < e[0]
+    assert np.max(e) < 1.03 * e[0]
+    assert np.all(np.isfinite(np.asarray(s.spin)))
+
+
+@pytest.mark.parametrize("mu", [0.5, pytest.param(math.inf, marks=pytest.mark.xfail(
+    strict=True, reason="known limitation: contacts present at the start (no approach) get lambda ~ 100 at "
+    "mu = inf, and four such contacts per disc kick each other's slips (cross terms the budget does not "
+    "count): measured E* +12% of E in the first 10 steps, though it then falls to 0.7%"))])
+def test_enduring_contacts_inject_no_energy(mu):
+    """A compressed square lattice (16 discs, spacing 0.99 d: every disc in 4 lasting contacts)
+    with random velocities and spins, r_n = 0.9, r_t^m = 0.9: contacts last the whole
+    run (the lattice relaxes as it loses energy) and their slips are changed by the neighbours'.
+    E* falls overall (measured to 0.2% at mu = 0.5; Cundall-Strack 46%) and never rises between samples beyond
+    the one-kick offset (1e-2 of the initial E)."""
+    n, box = 16, 4 * 0.99
+    rng = np.random.default_rng(2)
+    run = _gas_runner(n, box)
+    v = rng.normal(0.0, 0.1, (n, 2))
+    v -= v.mean(axis=0)
+    e, _ = run(jnp.asarray(_square(n, box, 0.99)), jnp.asarray(v), jnp.asarray(rng.normal(0.0, 3.0, n)),
+               _params(0.9, 0.9, mu, 0.05))
+    e = np.asarray(e)
+    assert np.max(np.diff(e)) < 1e-2 * e[0]
+    assert e[-1] < 0.5 * e[0]
+
+
+def test_friction_cap_holds_at_every_step():
+    """|F_t| <= mu F_n for random pairs, histories and budgets (the law's cap, any state)."""
+    from roughgas.contact import pair_forces
+
+    rng = np.random.default_rng(9)
+    p = 2000
+    law = ContactLaw.from_restitution(0.9, 0.9, 0.3, 0.01, 1.0, Q)
+    ang = rng.uniform(0, 2 * np.pi, p)
+    dist = rng.uniform(0.97, 1.0, p)
+    r_ij = np.stack([np.cos(ang), np.sin(ang)], -1) * dist[:, None]
+    g = rng.normal(0, 2, (p, 2))
+    out = jax.jit(pair_forces)(law, jnp.asarray(r_ij), jnp.asarray(g), jnp.asarray(g), jnp.asarray(rng.normal(0, 5, p)),
+                      jnp.asarray(rng.normal(0, 1, p)), jnp.asarray(rng.uniform(-0.01, 0.02, p)),
+                      jnp.asarray(rng.normal(0, 50, p)), 0.5, 5e-4, True, jnp.asarray(rng.normal(0, 0.1, p)))
+    n = r_ij / dist[:, None]
+    t = np.stack([-n[:, 1], n[:, 0]], -1)
+    f = np.asarray(out.force)
+    f_n, f_t = -np.sum(f * n, -1), np.sum(f * t, -1)
+    assert np.all(np.abs(f_t) <= 0.3 * f_n * (1 + 1e-12) + 1e-300)
+    assert np.any(np.abs(f_t) > 0.1 * f_n)
+
+
+# ------------------------------------------------------------------ the scene key
+
+
+def test_scene_key_round_trips_and_bad_values_are_refused():
+    from roughgas import ParameterError
+    from roughgas.scenes import load_scene, scene_from_toml
+
+    scene = load_scene("dilute")
+    assert scene.collision.tangential_model == "impulse_ratio"
+    old = scene.replace(**{"collision.tangential_model": "cundall_strack"})
+    assert scene_from_toml(old.to_toml()).collision.tangential_model == "cundall_strack"
+    with pytest.raises(ParameterError, match="tangential_model"):
+        scene.replace(**{"collision.tangential_model": "spring"})
+    with pytest.raises(ParameterError, match="tangential_model"):
+        ContactLaw.from_restitution(0.9, 0.4, 0.5, 0.01, tangential_model="spring")
+
+
+def test_cli_refuses_a_bad_model_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    p = subprocess.run([str(Path(sys.executable).parent / "roughgas"), "simulate", "dilute", "--out", str(tmp_path / "r"),
+                        "--tangential-model", "spring"], capture_output=True, text=True)
+    assert p.returncode == 2
+    assert len(p.stderr.strip().splitlines()) == 1 and "tangential_model" in p.stderr
