@@ -1,7 +1,7 @@
 """The fit stage of fits/make_fits.py: fit every run in fits/runs/, write results.json, figures
 and README.md. Run through `python fits/make_fits.py --stage fit`.
 
-Per run (engine soft or dsmc, one packaged paper scene each):
+Per run (engine soft, dsmc or ed, one packaged paper scene each):
   * MF discrepancy at the true parameters: the MF curve (paper closure, meanfield.solve, driving
     m xi0^2 (1 - 1/N)) from the run's first sample; rms of log T_MF - log T_sim over t > 0
     (T_tr and T_rot), and the late-half ratios T_tr sim/MF and R sim/MF.
@@ -226,7 +226,8 @@ def report(runs_dir, out_dir, engines, log=print):
 
 def readme(results):
     parts = [HEADER]
-    for engine, label in (("soft", "Soft-sphere simulator (roughgas.simulate)"), ("dsmc", "DSMC (roughgas.dsmc)")):
+    for engine, label in (("soft", "Soft-sphere simulator (roughgas.simulate)"), ("dsmc", "DSMC (roughgas.dsmc)"),
+                          ("ed", "Event-driven hard discs (roughgas.ed)")):
         if engine not in results:
             continue
         rows, joint = results[engine]["rows"], results[engine]["joint"]
@@ -279,7 +280,7 @@ def findings(results):
                    f"is not Gaussian: its R sits ~2% below q(1+r_t)/(1+2q-r_t), late R sim/MF = {d1['late_R_ratio']:.3f}); "
                    f"the soft-sphere gas gives {s1['fitA_rtm']:.3f} +- {s1['fitA_se']:.3f} with a larger T_tr discrepancy "
                    f"(rms {s1['rms_log_T_tr']:.3f}, late T_tr sim/MF = {s1['late_T_tr_ratio']:.3f}: collective flow in the "
-                   f"randomly driven gas raises the global T_tr, PHYSICS.md).\n")
+                   f"randomly driven gas raises the global T_tr, docs/physics.md#beyond-the-mean-field).\n")
     rows = [r for r in results.get("dsmc", {}).get("rows", []) if r["scene"].startswith("paper-fig2-")]
     if rows:
         txt = ", ".join(f"{_g(r['rtm'])} -> {r['fitA_rtm']:.2f} (rms {r['rms_log_T_tr']:.3f})" for r in rows)

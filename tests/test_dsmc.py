@@ -118,22 +118,22 @@ def test_one_compilation_for_all_chunks(elastic_runs):
 
 def test_momentum_conserved_by_collisions_and_driving():
     sc = load_scene("demo").replace(**{"particles.N": 301})
-    state = dsmc._initial_state(sc)
-    consts = dsmc._consts(sc, equilibrate=False)
-    n_cand = dsmc._n_candidates(state.v.shape[0], 0.5)
+    state = dsmc.initial_state(sc)
+    consts = dsmc.constants(sc, equilibrate=False)
+    n_cand = dsmc.n_candidates(state.v.shape[0], 0.5)
     one = lambda t: jax.tree_util.tree_map(lambda a: a[None], t)  # noqa: E731  (the step takes a batch)
     first = lambda t: jax.tree_util.tree_map(lambda a: a[0], t)  # noqa: E731
 
     def steps_then_kick(i, c):
         s, vmax2 = c
-        s, vmax2, _ = dsmc._collide_step(one(s), one(consts), vmax2[None], jnp.full(1, 1e9), n_cand)
+        s, vmax2, _ = dsmc.collide_step(one(s), one(consts), vmax2[None], jnp.full(1, 1e9), n_cand)
         s, vmax2 = first(s), vmax2[0]
         # the tracked majorant stays a bound on every speed (exact NTC acceptance)
-        vmax2 = jnp.where(dsmc._speed2_bound(s.v) <= vmax2, vmax2, jnp.nan)
-        s = jax.lax.cond(i % 5 == 4, lambda s: dsmc._kick(s, consts, 0.01), lambda s: s, s)
-        return s, jnp.where(i % 5 == 4, dsmc._speed2_bound(s.v), vmax2)
+        vmax2 = jnp.where(dsmc.speed2_bound(s.v) <= vmax2, vmax2, jnp.nan)
+        s = jax.lax.cond(i % 5 == 4, lambda s: dsmc.kick(s, consts, 0.01), lambda s: s, s)
+        return s, jnp.where(i % 5 == 4, dsmc.speed2_bound(s.v), vmax2)
 
-    run = jax.jit(lambda s: jax.lax.fori_loop(0, 100, steps_then_kick, (s, dsmc._speed2_bound(s.v))))
+    run = jax.jit(lambda s: jax.lax.fori_loop(0, 100, steps_then_kick, (s, dsmc.speed2_bound(s.v))))
     out, vmax2 = run(state)
     p0 = np.sum(np.asarray(state.v), axis=0)
     p1 = np.sum(np.asarray(out.v), axis=0)
@@ -151,7 +151,7 @@ def test_infinite_friction_steady_state_matches_meanfield(paper_runs):
     # mu = inf: the constant-r_t theory is exact for a Gaussian state. T_tr within 4 blocking
     # errors plus 0.5% (non-Gaussian corrections to the cooling rate, O(a_2) ~ 1e-3 here);
     # R within 3.5%: molecular-chaos DSMC sits 2-3% below 2(1+r_t)/(9-5r_t) at intermediate
-    # r_t (non-Gaussian spins, see PHYSICS.md), and exactly at 0 (smooth) and ~1 (r_t = 1).
+    # r_t (non-Gaussian spins, docs/physics.md#beyond-the-mean-field), and exactly at 0 (smooth) and ~1 (r_t = 1).
     for name in INFINITE_MU:
         m, th = paper_runs[name]
         T, R = float(th["constant"].T_tr_eq), float(th["constant"].R)
@@ -184,6 +184,17 @@ def test_coulomb_closure_closer_to_dsmc_than_paper_closure(paper_runs):
     assert np.sum(err["coulomb"][:, 1] ** 2) < np.sum(err["paper"][:, 1] ** 2)
     assert np.max(np.abs(err["coulomb"][:, 0])) < np.max(np.abs(err["paper"][:, 0]))
     assert np.sqrt(np.mean(err["coulomb"][:, 0] ** 2)) < np.sqrt(np.mean(err["paper"][:, 0] ** 2))
+    # The README's absolute figures: the coulomb closure within 1% (T_tr) and 6% (R) of DSMC
+    # on every set (benchmarks/engines/table.md, 4 seeds: largest 0.83% and 5.7%). These are
+    # bounds on the closure's systematic error; this run (one seed of the same size) measures
+    # it with a statistical error s (the blocking error of DSMC's T_tr or R, relative: 0.07-0.2%,
+    # asserted below 0.25%), so each set is allowed the bound plus 3 s (fig2-rtm1 sits at
+    # -0.96% in T_tr with this seed, against -0.83% over 4 seeds).
+    for name, e, m in rows:
+        s_T, s_R = m["T_tr_err"] / m["T_tr"], m["R_err"] / m["R"]
+        assert s_T < 0.0025 and s_R < 0.0025, (name, s_T, s_R)
+        assert abs(e["coulomb"][0]) < 0.01 + 3 * s_T, (name, e["coulomb"][0], s_T)
+        assert abs(e["coulomb"][1]) < 0.06 + 3 * s_R, (name, e["coulomb"][1], s_R)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -239,18 +250,14 @@ def test_batch_equals_single_runs(small_run):
 def test_resume_continues_the_identical_trajectory(small_run, method, tmp_path, monkeypatch):
     reference = small_run if method == "sequential" else dsmc.run(_small(), method=method)
     saved = []
-    original = dsmc._save_checkpoint
 
-    def crash_after_third(path, payload):
-        original(path, payload)
-        saved.append(1)
+    def crash_after_third(path, chunks_done):
+        saved.append(chunks_done)
         if len(saved) == 3:
             raise KeyboardInterrupt("simulated crash")
 
-    monkeypatch.setattr(dsmc, "_save_checkpoint", crash_after_third)
     with pytest.raises(KeyboardInterrupt):
-        dsmc.run(_small(), checkpoint_dir=tmp_path, method=method)
-    monkeypatch.setattr(dsmc, "_save_checkpoint", original)
+        dsmc.run(_small(), checkpoint_dir=tmp_path, method=method, on_checkpoint=crash_after_third)
     other = "ntc" if method == "sequential" else "sequential"
     with pytest.raises(ParameterError, match="method"):  # a checkpoint continues only its own method
         dsmc.run(_small(), checkpoint_dir=tmp_path, resume=True, method=other)
@@ -275,12 +282,17 @@ def test_bad_input_raises_parameter_error():
         dsmc.run_batch([])
 
 
-def test_cli_engine_table_points_here():
-    # `roughgas simulate --engine dsmc` calls roughgas.dsmc.run with the engine signature
-    # (the CLI itself is tested in tests/test_cli_simulate.py)
-    from roughgas.cli.simulate import engine_run
+def test_registry_gives_the_dsmc_engine_with_its_knobs():
+    # `roughgas simulate --engine dsmc` and sweep.simulate_batch(engine="dsmc") take the engine
+    # from the registry (the CLI itself is tested in tests/test_cli_simulate.py)
+    from roughgas.engines import DSMC, get_engine
 
-    assert engine_run("dsmc") is dsmc.run
+    e = get_engine("dsmc", method="ntc")
+    assert isinstance(e, DSMC)
+    assert e.fingerprint() == {"engine": "dsmc", "dt_factor": dsmc.DEFAULT_DT_FACTOR,
+                               "kick_sawtooth": dsmc.KICK_SAWTOOTH, "method": "ntc"}
+    with pytest.raises(ParameterError, match="dt_factor"):
+        get_engine("dsmc", method="ntc", dt_factor=2.0)
 
 
 @pytest.mark.physics

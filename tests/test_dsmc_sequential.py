@@ -9,6 +9,7 @@ engine (a second algorithm, with its own O(dt) error) for the steady states.
 
 import math
 
+import jax
 import numpy as np
 import pytest
 from scipy import stats
@@ -34,7 +35,7 @@ def test_ziggurat_normals_are_standard_normal(pairs):
     assert abs(x.var() - 1.0) < 5 * math.sqrt(2.0 / n)
     assert abs(stats.kurtosis(x)) < 5 * math.sqrt(24.0 / n)
     assert stats.kstest(x, "norm").pvalue > 1e-4
-    r = dsmc_sequential._ZIG_R
+    r = dsmc_sequential.ZIGGURAT_R
     p_tail = 2 * stats.norm.sf(r)
     assert abs(np.mean(np.abs(x) > r) - p_tail) < 5 * math.sqrt(p_tail / n)
     assert abs(np.corrcoef(x[0::2], x[1::2])[0, 1]) < 5 / math.sqrt(n / 2)
@@ -59,7 +60,7 @@ def test_kernel_collision_equals_collision_rule(mu):
         i, j = 2 * k, 2 * k + 1
         g = v[i] - v[j]
         gabs = math.hypot(*g)
-        dsmc_sequential._collide_pair(v, w, i, j, g[0], g[1], gabs, b[k], r_n, rtm, kcoul, math.isfinite(mu), q, a)
+        dsmc_sequential.collide_pair(v, w, i, j, g[0], g[1], gabs, b[k], r_n, rtm, kcoul, math.isfinite(mu), q, a)
     g = v0[0::2] - v0[1::2]
     ghat = g / np.linalg.norm(g, axis=1)[:, None]
     cb = np.sqrt(1 - b**2)
@@ -77,10 +78,11 @@ def test_momentum_conserved_and_counters_advance():
     # Collisions conserve momentum exactly and the kicks' mean is removed: the total momentum
     # after 20 driven sample intervals equals the initial one to round-off (N * 1e-13).
     sc = load_scene("paper-fig3-rn0.5").replace(**{"particles.N": 1001})
-    state = dsmc._numpy_state(dsmc._stack([dsmc._initial_state(sc, ghost=False)]))
-    consts = dsmc._sequential_consts(dsmc._stack([dsmc._consts(sc, equilibrate=False)]))
+    batch = lambda tree: jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], tree)  # noqa: E731 (a batch of one)
+    state = dsmc.numpy_state(batch(dsmc.initial_state(sc, ghost=False)))
+    consts = dsmc.sequential_constants(batch(dsmc.constants(sc, equilibrate=False)))
     p0 = state.v.sum(axis=1).copy()
-    state, out = dsmc._advance_sequential(state, consts, np.full((1, 20), 0.1))
+    state, out = dsmc.advance_sequential(state, consts, np.full((1, 20), 0.1))
     assert state.v.shape == (1, 1001, 2)  # odd N: no ghost in the sequential kernel
     np.testing.assert_allclose(state.v.sum(axis=1), p0, atol=1001 * 1e-13)
     assert int(state.collisions[0]) == out["collisions"][0, -1] > 1000
@@ -122,5 +124,19 @@ def test_sequential_and_ntc_steady_states_agree():
         tol_R = 4 * math.hypot(ma["R_err"], mb["R_err"]) + 0.005 * mb["R"]
         assert abs(ma["T_tr"] - mb["T_tr"]) < tol_T, (name, ma["T_tr"], mb["T_tr"], tol_T)
         assert abs(ma["R"] - mb["R"]) < tol_R, (name, ma["R"], mb["R"], tol_R)
-        # and the same collision frequency per particle (both Enskog nu at their T_tr)
         assert a.info["method"] == "sequential" and b.info["method"] == "ntc"
+        # and the same collision frequency per particle at the same temperature: nu / sqrt(T_tr)
+        # (nu scales as sqrt(T_tr) in both). Over the steady window each method counts
+        # C ~ 0.8-1.2e5 collisions; as Poisson counts their ratio has relative sd
+        # sqrt(1/C_a + 1/C_b) (~0.4-0.5%); nu / sqrt(T_tr) adds half the relative error of each T_tr. 4 sd of both.
+        counts = []
+        for r, m in ((a, ma), (b, mb)):
+            mask = r.t >= m["window"][0]
+            counts.append(float(r.collisions[mask][-1] - r.collisions[mask][0]))
+        nu_a = ma["collision_frequency"] / math.sqrt(ma["T_tr"])
+        nu_b = mb["collision_frequency"] / math.sqrt(mb["T_tr"])
+        sd = math.sqrt(1 / counts[0] + 1 / counts[1]
+                       + (0.5 * ma["T_tr_err"] / ma["T_tr"]) ** 2 + (0.5 * mb["T_tr_err"] / mb["T_tr"]) ** 2)
+        assert abs(nu_a / nu_b - 1) < 4 * sd, (name, nu_a, nu_b, sd)
+        print(f"{name}: nu/sqrt(T) sequential {nu_a:.5f}, ntc {nu_b:.5f}, ratio - 1 = {nu_a / nu_b - 1:+.2e} "
+              f"(sd {sd:.1e}, counts {counts[0]:.3g}, {counts[1]:.3g})")

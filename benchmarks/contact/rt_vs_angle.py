@@ -51,7 +51,7 @@ def make_collider(steps, t_n=T_N, mu=MU):
 
         return jax.lax.fori_loop(0, n_steps, body, (s, jnp.asarray([1.0, 0.0])))
 
-    law = ContactLaw.from_restitution(R_N, RTM, mu, t_n, 1.0, Q)
+    law = ContactLaw.from_restitution(R_N, RTM, mu, t_n, 1.0, Q, tangential_model="cundall_strack")
 
     def collide(g_t, phase):
         g = np.array([1.0, g_t])
