@@ -10,11 +10,13 @@ from scipy.signal import lfilter
 from roughgas import meanfield as mf
 from roughgas.io import read_csv
 from roughgas.output import (
+    RELIABLE_SPAN,
     RunResult,
     autocorrelation_time,
     blocked_mean,
     blocked_ratio,
     driven_meanfield_params,
+    measured_steady_state,
     write_run,
 )
 from roughgas.scenes import load_scene
@@ -146,8 +148,97 @@ def test_write_run_files(tmp_path):
     s = on_disk["steady"]
     assert abs(s["T_tr"] - float(ss.T_tr_eq)) < 5 * s["T_tr_err"] + 1e-3
     assert s["window"][0] == pytest.approx(scene.protocol.duration / 2)
-    # 100 pair collisions per sample interval 0.05, each counting for two particles
-    assert s["collision_frequency"] == pytest.approx(2 * 100.0 / (scene.particles.N * 0.05))
+    # 100 pair collisions per sample interval duration/200, each counting for two particles
+    assert s["collision_frequency"] == pytest.approx(2 * 100.0 / (scene.particles.N * scene.protocol.duration / 200))
     png = (tmp_path / "run" / "temperatures.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert meta["steady"]["T_tr"] == s["T_tr"]
+
+
+def _constant_rt_cooling(r_n, r_t, phi, q=0.4):
+    """Homogeneous cooling of the constant-r_t theory in closed form (docs/physics.md#free-cooling,
+    the MF equations at xi0 = 0): rho_hcs the positive root of B rho^2 + (2C - A) rho - 2B = 0 and
+    Haff's coefficient k = G (A - B rho_hcs), G = 4 n chi sqrt(pi) (sigma = m = 1)."""
+    eta = q * (1 + r_t) / (2 * (1 + q))
+    A = (1 - r_n**2) / 4 + eta * (1 - eta) / 2
+    B, C = eta**2 / (2 * q), eta / (2 * q) * (1 - eta / q)
+    b = 2 * C - A
+    rho = (-b + math.sqrt(b * b + 8 * B * B)) / (2 * B)
+    n, chi = 4 * phi / math.pi, (1 - 7 * phi / 16) / (1 - phi) ** 2
+    return rho, 4 * n * chi * math.sqrt(math.pi) * (A - B * rho)
+
+
+def test_free_cooling_run_directory_shows_haff_law(tmp_path):
+    # xi0 = 0 used to end in ZeroDivisionError (T_tr / T_tr^eq with T^eq = 0). Now: no steady
+    # state (null, with the reason), the homogeneous cooling state and Haff's law instead.
+    scene = load_scene("dilute").replace(**{"driving.xi0": 0.0, "collision.friction": math.inf})
+    c = scene.collision
+    rho, k = _constant_rt_cooling(c.normal_restitution, c.max_tangential_restitution, scene.particles.area_fraction)
+    # The README quotes 0.548 at the paper's point (r_n = 0.95, <r_t> = 0.363); the closed form gives it too.
+    assert _constant_rt_cooling(0.95, 0.3626, 0.34)[0] == pytest.approx(0.548, abs=1e-3)
+    # A synthetic run already in the cooling state: T_tr on Haff's law, T_rot = rho T_tr, 0.5% noise.
+    rng = np.random.default_rng(8)
+    t = np.linspace(0.0, 20.0, 201)
+    T_tr = 1.0 / (1.0 + 0.5 * k * t) ** 2 * (1 + 0.005 * rng.standard_normal(t.size))
+    T_tr[0] = 1.0
+    T_rot = rho * T_tr
+    result = RunResult(t, T_tr, T_rot, np.cumsum(np.full(t.size, 10.0)), {"engine": "fake", "N": 1024})
+    meta = write_run(tmp_path / "cool", scene, result)
+    on_disk = json.loads((tmp_path / "cool" / "meta.json").read_text())
+    assert on_disk["steady"] is None and "free cooling" in on_disk["steady_note"]
+    hc = on_disk["theory"]["constant"]
+    # Closed form against the code's bisection: 1e-12; k: the same formula, rounding only.
+    assert hc["R_hcs"] == pytest.approx(rho, rel=1e-12)
+    assert hc["k"] == pytest.approx(k, rel=1e-12)
+    assert hc["t_0"] == pytest.approx(2.0 / k, rel=1e-12)  # T_tr(0) = 1
+    # The MF curve (an ODE solve from the run's first sample) is Haff's law here: the data sit
+    # on it to the noise (0.5% per sample, ~0.05% for the mean over 100 samples; 5 sigma).
+    r = hc["sim_over_theory"]
+    assert r["T_tr"] == pytest.approx(1.0, abs=5 * max(r["T_tr_err"], 5e-4))
+    assert r["R"] == pytest.approx(1.0, abs=5 * max(r["R_err"], 5e-4))
+    assert hc["T_tr_end"] == pytest.approx(1.0 / (1.0 + 10.0 * k) ** 2, rel=1e-6)  # solver rtol 1e-8
+    assert meta["theory"] == on_disk["theory"]
+    assert (tmp_path / "cool" / "temperatures.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_temperatures_csv_says_what_it_holds(tmp_path):
+    from roughgas.io import read_csv_header
+
+    scene = load_scene("demo")
+    result, _ = fake_result(scene, np.random.default_rng(9))
+    write_run(tmp_path / "run", scene, result)
+    cols, header = read_csv_header(tmp_path / "run" / "temperatures.csv")
+    assert header["units"]["T_tr"] == "energy" and "cumulative" in header["units"]["collisions"]
+    assert "demo" in header["roughgas"]
+    # The plot names its scale and shows a legend on both panels (checked on the figure itself).
+    from roughgas.plotting import rescaled_temperature_figure
+
+    s = dict(t=result.t, T_tr=result.T_tr, T_rot=result.T_rot, T_tr_eq=1.0, T_rot_eq=0.5, t_c=1.0, label="x")
+    fig = rescaled_temperature_figure([s], title="t", scale_note="$T^{eq}$: MF paper closure",
+                                      steady={"window": (5.0, 10.0), "T_tr": (1.0, 0.01), "T_rot": (0.5, 0.01)})
+    assert all(ax.get_legend() is not None for ax in fig.axes)
+    assert "paper closure" in fig._suptitle.get_text()
+
+
+def test_reliable_flag_and_the_duration_that_would_be_reliable():
+    # AR(1) samples with a = 0.7 (tau_int = (1 + a) / (2 (1 - a)) = 2.83 samples, the demo's T_tr
+    # over a 5-unit window at sample_interval 0.1). A long run (window of 1000 samples) estimates tau_int within ~10%
+    # (Sokal: sqrt(2 (2W + 1) / n) ~ 9%; 25% = 3 sigma) and so the duration that makes the
+    # window span 50 tau_int: 2 x 50 x 0.283 = 28.3 (the window is the run's second half).
+    t = np.arange(2001) * 0.1
+    T = 1.0 + 0.01 * ar1(np.random.default_rng(11), 0.7, (2, t.size))
+    s = measured_steady_state(RunResult(t, T[0], 0.3 + 0.3 * (T[1] - 1.0), np.arange(t.size, dtype=float), {}))
+    assert s["correlation_time"]["T_tr"] == pytest.approx(0.283, rel=0.25)
+    assert s["reliable_duration"] == pytest.approx(2 * RELIABLE_SPAN * 0.283, rel=0.25)
+    assert s["reliable"] and s["window_correlation_times"] > RELIABLE_SPAN
+    # The demo's old duration 10 (a window of 50 samples, ~18 tau_int) is flagged unreliable.
+    short = measured_steady_state(RunResult(t[:101], T[0, :101], T[1, :101], np.arange(101.0), {}))
+    assert not short["reliable"] and short["window_correlation_times"] < RELIABLE_SPAN
+    assert short["reliable"] == all(short["reliable_each"].values()) and set(short["reliable_each"]) == {"T_tr", "T_rot", "R"}
+    # At 200 samples per window (70 tau_int) the error is right: the mean
+    # squared error estimate over 400 series is within 10% of the exact variance of the mean
+    # (measured 0.94; its statistical error ~3%), and nearly all are flagged reliable (measured 91%).
+    a, n = 0.7, 201
+    ests = [blocked_mean(row) for row in ar1(np.random.default_rng(0), a, (400, n))]
+    assert np.mean([e.err**2 for e in ests]) / ar1_var_of_mean(a, n) == pytest.approx(1.0, abs=0.1)
+    assert np.mean([e.reliable for e in ests]) > 0.8
