@@ -206,6 +206,11 @@ def contact_averages() -> tuple[float, float]:
             md_cell(path, "<r_t>", ("", "hard-sphere rule (fine quadrature)"), table=0))
 
 
+def contact_grid(run: str, key: str) -> float:
+    """A number of benchmarks/contact/rt_grid.json (binary collisions of both tangential laws)."""
+    return load_json("benchmarks/contact/rt_grid.json")["runs"][run][key]
+
+
 def contact_max_deviation() -> float:
     data = load_csv("benchmarks/contact/rt_vs_angle.csv")
     return max(abs(float(r["rt_soft_20"]) - float(r["rt_hard_sphere"])) for r in data)
@@ -313,6 +318,14 @@ NUMBERS = [
            lambda: tuple(dsmc_R_low(f"paper-fig1-rtm{x}") for x in ("0.4", "0", "1")), pct(1), doc="docs/physics.md"),
     Number("Beyond the mean field", "T_tr is affected far less (at most {}%)", dsmc_mu_inf_T_err, pct(2),
            doc="docs/physics.md"),
+    Number("Soft-sphere simulator", "the outgoing slip of `impulse_ratio` is within {} of the rule's up to 80 deg ({} up "
+                                    "to 30 deg, {} at 85 deg",
+           lambda: (contact_grid("impulse_ratio default", "max_error_up_to_80deg"),
+                    contact_grid("impulse_ratio default", "max_error_up_to_30deg"),
+                    contact_grid("impulse_ratio default", "max_error")), ".2g"),
+    Number("Soft-sphere simulator", "within {} everywhere at t_n / 4; the old `cundall_strack` law is off by up to {} on",
+           lambda: (contact_grid("impulse_ratio t_n/4", "max_error"), contact_grid("cundall_strack default", "max_error")),
+           (".3f", ".2f")),
     Number("Soft-sphere contact", "up to {} at the kink, and the impact-averaged r_t is {} against {} for the rule",
            lambda: (contact_max_deviation(), *contact_averages()), (".2f", ".3f", ".3f"), doc="docs/physics.md"),
     Number("Beyond the mean field", "the global T_tr is {}-{}% higher at N = 2000 to 40000, the temperature relative "
