@@ -21,7 +21,7 @@ from roughgas.collision import CollisionRule, collide
 from roughgas.meanfield import pair_correlation
 from roughgas.output import blocked_mean, blocked_ratio, measured_steady_state, steady_window
 from roughgas.scenes import load_scene
-from roughgas.simulate import lattice
+from roughgas.initial import lattice
 
 from conftest import FULL
 

@@ -7,8 +7,8 @@ The compiled event loop (cells, calendar, kicks, samples) is ``roughgas.ed_kerne
 holds the host side: scenes, protocol, numerics, state, checkpoints. The method is described in
 docs/physics.md#event-driven-hard-discs.
 
-Protocol (the paper's, as in ``roughgas.simulate``): the lattice start of ``simulate.lattice``,
-Gaussian velocities and spins of ``simulate._initial_velocities`` (the soft-sphere engine's
+Protocol (the paper's, as in ``roughgas.simulate``): the lattice start of ``initial.lattice``,
+Gaussian velocities and spins of ``initial.initial_velocities`` (the soft-sphere engine's
 start from the same seed), equilibration for equilibration_time as an elastic smooth gas
 (r_n = 1, r_t^m = -1, no driving), and at t = 0 the scene's rule and driving switched on and the
 collision counter reset. Samples every sample_interval: T_tr = m <|v - V|^2>/2, T_rot = I <w^2>,
@@ -47,6 +47,7 @@ import numpy as np
 from . import ed_kernel as K
 from ._rng import _GOLDEN, mix64
 from ._validate import ParameterError
+from .initial import initial_velocities, lattice, mean_free_time, reference_temperature
 from .output import RunResult
 from .scenes import Numerics
 
@@ -148,8 +149,6 @@ class EventDriven:
 
     # ------------------------------------------------------------------ plan
     def prepare(self, scenes) -> EDPlan:
-        from .simulate import _mean_free_time, _reference_temperature
-
         scenes = list(scenes)
         _check_scenes(scenes)
         s0 = scenes[0]
@@ -169,7 +168,7 @@ class EventDriven:
         every = max(1, int(round(ck / (K_s * pr.sample_interval)))) if ck is not None else 1
         box = p.box_length
         side = math.sqrt(16.0 / (p.N / box**2))  # ~16 discs per coarse-graining cell (as the soft engine)
-        mft = np.array([_mean_free_time(s, _reference_temperature(s)) for s in scenes])
+        mft = np.array([mean_free_time(s, reference_temperature(s)) for s in scenes])
         N = p.N
         return EDPlan(
             sample_times=np.arange(S + 1) * pr.sample_interval, samples_per_chunk=K_s, equilibration_chunks=eq,
@@ -180,12 +179,10 @@ class EventDriven:
 
     # ------------------------------------------------------------------ state
     def initial_state(self, plan: EDPlan) -> EDState:
-        from .simulate import _initial_velocities, lattice
-
         s0 = plan.scenes[0]
         B, N = len(plan.scenes), s0.particles.N
         pos0 = lattice(N, plan.box, s0.particles.diameter)
-        vs, ws = zip(*[_initial_velocities(s, s.protocol.seed) for s in plan.scenes])
+        vs, ws = zip(*[initial_velocities(s, s.protocol.seed) for s in plan.scenes])
         nc = len(K.COUNT_NAMES)
         return EDState(
             pos=np.array(np.broadcast_to(pos0, (B, N, 2)), np.float64),

@@ -55,19 +55,15 @@ an overlap beyond 5% of the diameter, a non-finite value, or capacity that canno
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from . import integrator as ig
-from ._config import JIT_OPTIONS
-from . import multistep as ms
 from ._validate import ParameterError
 from .contact import ContactLaw, contact_duration_factor, damping_ratio_from_restitution
+from .initial import lattice, mean_free_time, reference_temperature  # noqa: F401  (lattice: public here too)
 from .output import RunResult
 
 __all__ = ["run", "run_batch", "SimulationError", "prepare", "lattice", "contact_laws", "batch_params", "MAX_OVERLAP",
@@ -101,27 +97,11 @@ class SimulationError(ParameterError):
 # ----------------------------------------------------------------------------- numerics
 
 
-def _mean_free_time(scene, temperature: float) -> float:
-    from .meanfield import MeanFieldParams, collision_frequency
-
-    p = scene.particles
-    mf = MeanFieldParams(0.9, 0.0, math.inf, p.area_fraction, 1.0, p.diameter, p.mass, p.inertia_factor)
-    return 1.0 / float(collision_frequency(mf, temperature))
-
-
-def _reference_temperature(scene) -> float:
-    from .meanfield import steady_state
-
-    t_init = scene.protocol.initial_temperature
-    t_eq = float(steady_state(scene.meanfield_params, "paper").T_tr_eq)  # inf/nan: no steady state
-    return max(t_init, t_eq) if math.isfinite(t_eq) else t_init
-
-
 def default_contact_time(scene) -> float:
     """t_n = min(0.02 t_mf(T_ref), 0.01 d sqrt(m / T_ref)) [time] (module docstring)."""
     p = scene.particles
-    t_ref = _reference_temperature(scene)
-    return min(DEFAULT_CONTACT_FRACTION * _mean_free_time(scene, t_ref), DEFAULT_OVERLAP_SCALE * p.diameter * math.sqrt(p.mass / t_ref))
+    t_ref = reference_temperature(scene)
+    return min(DEFAULT_CONTACT_FRACTION * mean_free_time(scene, t_ref), DEFAULT_OVERLAP_SCALE * p.diameter * math.sqrt(p.mass / t_ref))
 
 
 @dataclass(frozen=True)
@@ -186,8 +166,8 @@ def prepare(scenes) -> Plan:
                 f"the dashpot needs beta dt <= {MAX_DAMPING_STEP}, i.e. steps_per_contact >= {need:.3g}"
             )
     dt0 = t_n / spc
-    t_ref = max(_reference_temperature(s) for s in scenes)
-    t_mf = _mean_free_time(s0, t_ref)
+    t_ref = max(reference_temperature(s) for s in scenes)
+    t_mf = mean_free_time(s0, t_ref)
     k = max(1, int(math.floor(DEFAULT_KICK_FRACTION * t_mf / dt0)))
     k = min(k, max(1, int(math.floor(pr.sample_interval / dt0))))
     sps = k * max(1, int(math.ceil(pr.sample_interval / (k * dt0) - 1e-9)))
@@ -222,135 +202,9 @@ def prepare(scenes) -> Plan:
     )
 
 
-def lattice(n: int, box: float, diameter: float) -> np.ndarray:
-    """n positions on a rectangular lattice with alternate rows shifted by half a spacing.
-
-    Raises ParameterError if two centres would be closer than a diameter.
-    """
-    nx = int(math.ceil(math.sqrt(n)))
-    ny = int(math.ceil(n / nx))
-    dx, dy = box / nx, box / ny
-    min_dist = min(dx, dy, math.hypot(0.5 * dx, dy)) if ny > 1 else dx
-    if min_dist < diameter * 1.0001:
-        raise ParameterError(
-            f"[particles] area_fraction is too high for a lattice start with N = {n} "
-            f"(nearest centres {min_dist:.4g} < diameter {diameter:g})"
-        )
-    k = np.arange(n)
-    row, col = k // nx, k % nx
-    x = (col + 0.5 + 0.5 * (row % 2)) * dx
-    y = (row + 0.5) * dy
-    return np.stack([x % box, y], axis=1)
-
-
-def _initial_velocities(scene, seed: int):
-    p, pr = scene.particles, scene.protocol
-    key = jax.random.PRNGKey(seed)
-    k_v, k_w = jax.random.split(jax.random.fold_in(key, 0))
-    v = np.array(jax.random.normal(k_v, (p.N, 2)))
-    v -= v.mean(axis=0)
-    v *= math.sqrt(pr.initial_temperature / (0.5 * p.mass * np.sum(v * v) / p.N))
-    inertia = p.inertia_factor * p.mass * (0.5 * p.diameter) ** 2
-    w = np.zeros(p.N)
-    if pr.initial_spin_temperature > 0:
-        w = np.array(jax.random.normal(k_w, (p.N,)))
-        w *= math.sqrt(pr.initial_spin_temperature / (inertia * np.mean(w * w)))
-    return v, w
-
-
-def _drive_key(seed: int):
-    return jax.random.fold_in(jax.random.PRNGKey(seed), 1)
-
-
-# ----------------------------------------------------------------------------- compiled chunks
-
-_COMPILED: dict = {}
-
-
-def _stack(trees):
+def stack(trees):
+    """Stack a list of equal-structure pytrees along a new leading (batch) axis."""
     return jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *trees)
-
-
-def _steps(cfg: ig.Config, s, params, n_steps):
-    """n_steps uniform steps of a batch."""
-    return jax.lax.fori_loop(0, n_steps, lambda _, z: ig.batched_step(cfg, z, params), s)
-
-
-def _window(cfg: ig.Config, s, params, n_steps):
-    """n_steps of a batch: one multistep window, or uniform steps (window capacity 0)."""
-    if cfg.window_particles > 0:
-        return ms.batched_window(cfg, s, params, n_steps)
-    return _steps(cfg, s, params, n_steps)
-
-
-def _equilibrate_fn(cfg: ig.Config):
-    def f(state, params, n_steps, window_steps):
-        TRACE_COUNT["equilibrate"] += 1
-        state = jax.lax.fori_loop(0, n_steps // window_steps, lambda _, s: _window(cfg, s, params, window_steps), state)
-        return _steps(cfg, state, params, n_steps % window_steps)
-
-    return f
-
-
-def _advance_fn(cfg: ig.Config, max_samples: int):
-    def f(state, params, keys, n_samples, cycles, kick_interval):
-        TRACE_COUNT["advance"] += 1
-        b = state.step.shape[0]
-
-        def cycle(_, s):
-            s = _window(cfg, s, params, kick_interval)
-            kick_keys = jax.vmap(jax.random.fold_in)(keys, (s.step // kick_interval).astype(jnp.uint32))
-            return jax.vmap(lambda z, q, k: ig.kick(cfg, z, q, k))(s, params, kick_keys)
-
-        def sample(k, carry):
-            s, buf = carry
-            s = jax.lax.fori_loop(0, cycles, cycle, s)
-            obs = jax.vmap(lambda z, q: ig.observables(cfg, z, q))(s, params)
-            buf = {name: buf[name].at[:, k].set(obs[name]) for name in buf}
-            return s, buf
-
-        dtype = state.velocity.dtype
-        buf = {
-            "T_tr": jnp.zeros((b, max_samples), dtype),
-            "T_rot": jnp.zeros((b, max_samples), dtype),
-            "T_tr_local": jnp.zeros((b, max_samples), dtype),
-            "collisions": jnp.zeros((b, max_samples), jnp.int64),
-            "momentum": jnp.zeros((b, max_samples, 2), dtype),
-            "E_elastic": jnp.zeros((b, max_samples), dtype),
-        }
-        return jax.lax.fori_loop(0, n_samples, sample, (state, buf))
-
-    return f
-
-
-_HELPERS: dict = {}
-
-
-def _helper(name: str, cfg: ig.Config):
-    """Jitted one-off helpers (init, rebuild, observables), cached per Config."""
-    key = (name, cfg)
-    if key not in _HELPERS:
-        if name == "init":
-            fn = jax.jit(ig.make_stepper(cfg)[0])
-        elif name == "rebuild":
-            fn = jax.jit(jax.vmap(lambda z: ig._rebuild(cfg, z)))
-        else:
-            fn = jax.jit(jax.vmap(lambda z, q: ig.observables(cfg, z, q)))
-        _HELPERS[key] = fn
-    return _HELPERS[key]
-
-
-def _compiled(kind: str, cfg: ig.Config, example_args, *extra):
-    """AOT-compiled chunk function, cached per (kind, cfg, shapes); returns (fn, compile_s)."""
-    shapes = tuple((x.shape, str(x.dtype)) for x in jax.tree_util.tree_leaves(example_args))
-    key = (kind, cfg, extra, shapes)
-    if key in _COMPILED:
-        return _COMPILED[key], 0.0
-    t0 = time.perf_counter()
-    fn = _equilibrate_fn(cfg) if kind == "equilibrate" else _advance_fn(cfg, *extra)
-    compiled = jax.jit(fn, **JIT_OPTIONS).lower(*example_args).compile()
-    _COMPILED[key] = compiled
-    return compiled, time.perf_counter() - t0
 
 
 # ----------------------------------------------------------------------------- contact laws
@@ -378,42 +232,9 @@ def batch_params(scenes, plan: Plan):
     traced ``integrator.Params`` of a batch (leading axis), from ``contact_laws``."""
     laws, law_eq = contact_laws(scenes, plan)
     kdt = plan.kick_interval * plan.dt
-    params_eq = _stack([ig.Params(law_eq, 0.0, plan.dt, kdt) for _ in scenes])
-    params_run = _stack([ig.Params(law, s.driving.xi0, plan.dt, kdt) for law, s in zip(laws, scenes)])
+    params_eq = stack([ig.Params(law_eq, 0.0, plan.dt, kdt) for _ in scenes])
+    params_run = stack([ig.Params(law, s.driving.xi0, plan.dt, kdt) for law, s in zip(laws, scenes)])
     return params_eq, params_run, laws
-
-
-def _pad_pairs(state: ig.State, capacity: int) -> ig.State:
-    """Pad the per-pair arrays (batched, axis 1) to ``capacity`` with empty pairs."""
-    p = state.pairs.key.shape[1]
-    if capacity <= p:
-        return state
-    extra = capacity - p
-    n = state.position.shape[1]
-
-    def pad(x, value):
-        return jnp.concatenate([x, jnp.full((x.shape[0], extra), value, x.dtype)], axis=1)
-
-    pairs = eqx.tree_at(
-        lambda z: (z.i, z.j, z.key),
-        state.pairs,
-        (pad(state.pairs.i, n - 1), pad(state.pairs.j, n - 1), pad(state.pairs.key, n * n)),
-    )
-    return eqx.tree_at(
-        lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.budget),
-        state,
-        (pairs, pad(state.xi, 0.0), pad(state.overlap, 0.0), pad(state.trial, 0.0), pad(state.budget, 0.0)),
-    )
-
-
-def _switch_on(state: ig.State) -> ig.State:
-    """t = 0: reset step and collision counters and the tangential history (it was 0: r_t^m = -1)."""
-    return eqx.tree_at(
-        lambda z: (z.step, z.collisions, z.xi, z.budget),
-        state,
-        (jnp.zeros_like(state.step), jnp.zeros_like(state.collisions), jnp.zeros_like(state.xi),
-         jnp.zeros_like(state.budget)),
-    )
 
 
 # ----------------------------------------------------------------------------- public API

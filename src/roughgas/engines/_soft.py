@@ -24,12 +24,143 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import integrator as ig
+from .. import multistep as ms
 from .. import neighbors as nb
 from .. import simulate as sim
+from .._config import JIT_OPTIONS
+from ..initial import initial_velocities, lattice
 from ._base import Engine, Plan
 from ._registry import register_engine
 
-__all__ = ["SoftSphere"]
+
+# ----------------------------------------------------------------------------- compiled chunks
+# (moved from roughgas.simulate: the soft-sphere engine is their only user)
+
+def _drive_key(seed: int):
+    """The driving kicks' key: fold_in(PRNGKey(seed), 1) (0 is the initial velocities')."""
+    return jax.random.fold_in(jax.random.PRNGKey(seed), 1)
+
+
+_COMPILED: dict = {}
+
+
+def _stack(trees):
+    return jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *trees)
+
+
+def _steps(cfg: ig.Config, s, params, n_steps):
+    """n_steps uniform steps of a batch."""
+    return jax.lax.fori_loop(0, n_steps, lambda _, z: ig.batched_step(cfg, z, params), s)
+
+
+def _window(cfg: ig.Config, s, params, n_steps):
+    """n_steps of a batch: one multistep window, or uniform steps (window capacity 0)."""
+    if cfg.window_particles > 0:
+        return ms.batched_window(cfg, s, params, n_steps)
+    return _steps(cfg, s, params, n_steps)
+
+
+def _equilibrate_fn(cfg: ig.Config):
+    def f(state, params, n_steps, window_steps):
+        sim.TRACE_COUNT["equilibrate"] += 1
+        state = jax.lax.fori_loop(0, n_steps // window_steps, lambda _, s: _window(cfg, s, params, window_steps), state)
+        return _steps(cfg, state, params, n_steps % window_steps)
+
+    return f
+
+
+def _advance_fn(cfg: ig.Config, max_samples: int):
+    def f(state, params, keys, n_samples, cycles, kick_interval):
+        sim.TRACE_COUNT["advance"] += 1
+        b = state.step.shape[0]
+
+        def cycle(_, s):
+            s = _window(cfg, s, params, kick_interval)
+            kick_keys = jax.vmap(jax.random.fold_in)(keys, (s.step // kick_interval).astype(jnp.uint32))
+            return jax.vmap(lambda z, q, k: ig.kick(cfg, z, q, k))(s, params, kick_keys)
+
+        def sample(k, carry):
+            s, buf = carry
+            s = jax.lax.fori_loop(0, cycles, cycle, s)
+            obs = jax.vmap(lambda z, q: ig.observables(cfg, z, q))(s, params)
+            buf = {name: buf[name].at[:, k].set(obs[name]) for name in buf}
+            return s, buf
+
+        dtype = state.velocity.dtype
+        buf = {
+            "T_tr": jnp.zeros((b, max_samples), dtype),
+            "T_rot": jnp.zeros((b, max_samples), dtype),
+            "T_tr_local": jnp.zeros((b, max_samples), dtype),
+            "collisions": jnp.zeros((b, max_samples), jnp.int64),
+            "momentum": jnp.zeros((b, max_samples, 2), dtype),
+            "E_elastic": jnp.zeros((b, max_samples), dtype),
+        }
+        return jax.lax.fori_loop(0, n_samples, sample, (state, buf))
+
+    return f
+
+
+_HELPERS: dict = {}
+
+
+def _helper(name: str, cfg: ig.Config):
+    """Jitted one-off helpers (init, rebuild, observables), cached per Config."""
+    key = (name, cfg)
+    if key not in _HELPERS:
+        if name == "init":
+            fn = jax.jit(ig.make_stepper(cfg)[0])
+        elif name == "rebuild":
+            fn = jax.jit(jax.vmap(lambda z: ig._rebuild(cfg, z)))
+        else:
+            fn = jax.jit(jax.vmap(lambda z, q: ig.observables(cfg, z, q)))
+        _HELPERS[key] = fn
+    return _HELPERS[key]
+
+
+def _compiled(kind: str, cfg: ig.Config, example_args, *extra):
+    """AOT-compiled chunk function, cached per (kind, cfg, shapes); returns (fn, compile_s)."""
+    shapes = tuple((x.shape, str(x.dtype)) for x in jax.tree_util.tree_leaves(example_args))
+    key = (kind, cfg, extra, shapes)
+    if key in _COMPILED:
+        return _COMPILED[key], 0.0
+    t0 = time.perf_counter()
+    fn = _equilibrate_fn(cfg) if kind == "equilibrate" else _advance_fn(cfg, *extra)
+    compiled = jax.jit(fn, **JIT_OPTIONS).lower(*example_args).compile()
+    _COMPILED[key] = compiled
+    return compiled, time.perf_counter() - t0
+
+
+def _pad_pairs(state: ig.State, capacity: int) -> ig.State:
+    """Pad the per-pair arrays (batched, axis 1) to ``capacity`` with empty pairs."""
+    p = state.pairs.key.shape[1]
+    if capacity <= p:
+        return state
+    extra = capacity - p
+    n = state.position.shape[1]
+
+    def pad(x, value):
+        return jnp.concatenate([x, jnp.full((x.shape[0], extra), value, x.dtype)], axis=1)
+
+    pairs = eqx.tree_at(
+        lambda z: (z.i, z.j, z.key),
+        state.pairs,
+        (pad(state.pairs.i, n - 1), pad(state.pairs.j, n - 1), pad(state.pairs.key, n * n)),
+    )
+    return eqx.tree_at(
+        lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.budget),
+        state,
+        (pairs, pad(state.xi, 0.0), pad(state.overlap, 0.0), pad(state.trial, 0.0), pad(state.budget, 0.0)),
+    )
+
+
+def _switch_on(state: ig.State) -> ig.State:
+    """t = 0: reset step and collision counters and the tangential history (it was 0: r_t^m = -1)."""
+    return eqx.tree_at(
+        lambda z: (z.step, z.collisions, z.xi, z.budget),
+        state,
+        (jnp.zeros_like(state.step), jnp.zeros_like(state.collisions), jnp.zeros_like(state.xi),
+         jnp.zeros_like(state.budget)),
+    )
 
 
 @dataclass
@@ -85,7 +216,7 @@ class SoftSphere(Engine):
             memory_bytes=memory,
             scenes=list(scenes),
             numerics=num, laws=laws, params_eq=params_eq, params_run=params_run,
-            keys=jnp.stack([sim._drive_key(s.protocol.seed) for s in scenes]),
+            keys=jnp.stack([_drive_key(s.protocol.seed) for s in scenes]),
         )
 
     @staticmethod
@@ -102,7 +233,7 @@ class SoftSphere(Engine):
         """The neighbour-list sizes of the lattice start (cells; pairs as first allocated)."""
         p, num = plan.scenes[0].particles, plan.numerics
         cap = int(math.ceil(0.5 * num.neighbor_capacity * p.N)) if num.neighbor_capacity is not None else None
-        pos = sim.lattice(p.N, p.box_length, p.diameter)
+        pos = lattice(p.N, p.box_length, p.diameter)
         spec, _ = nb.allocate(jnp.asarray(pos), p.box_length, p.diameter, num.skin, pair_capacity=cap,
                               min_pairs_per_particle=self._min_pairs(plan.scenes[0], num))
         return spec, pos
@@ -127,13 +258,13 @@ class SoftSphere(Engine):
         st = self._empty(plan)
         spec, pos = self._spec(plan)
         st.cfg = self._config(plan, st, spec)
-        init = sim._helper("init", st.cfg)
+        init = _helper("init", st.cfg)
         eq_one = jax.tree_util.tree_map(lambda x: x[0], plan.params_eq)
         states = []
         for s in plan.scenes:
-            v, w = sim._initial_velocities(s, s.protocol.seed)
+            v, w = initial_velocities(s, s.protocol.seed)
             states.append(init(jnp.asarray(pos), jnp.asarray(v), jnp.asarray(w), eq_one))
-        st.z = sim._stack(states)
+        st.z = sim.stack(states)
         return st
 
     # ------------------------------------------------------------------ chunks
@@ -143,12 +274,12 @@ class SoftSphere(Engine):
         return self._chunk(plan, st, "equilibrate", n)[0]
 
     def switch_on(self, plan: _SoftPlan, st: _SoftState) -> _SoftState:
-        st.z = sim._switch_on(st.z)
+        st.z = _switch_on(st.z)
         st.t = 0.0
         return st
 
     def observe(self, plan: _SoftPlan, st: _SoftState) -> dict:
-        obs = sim._helper("observables", st.cfg)(st.z, plan.params_run)
+        obs = _helper("observables", st.cfg)(st.z, plan.params_run)
         return {k: np.asarray(v) for k, v in obs.items()}
 
     def drive(self, plan: _SoftPlan, st: _SoftState, n_samples: int):
@@ -156,7 +287,7 @@ class SoftSphere(Engine):
         return st, {k: np.asarray(v) for k, v in obs.items()}
 
     def _call(self, st: _SoftState, kind, z, args, extra=()):
-        fn, c = sim._compiled(kind, st.cfg, (z, *args), *extra)
+        fn, c = _compiled(kind, st.cfg, (z, *args), *extra)
         st.compile_s += c
         t0 = time.perf_counter()
         out = fn(z, *args)
@@ -206,7 +337,7 @@ class SoftSphere(Engine):
         spec = nb.NeighborSpec(old.n_particles, old.box, old.cutoff, old.n_cells, old.cell_capacity + 1, cap)
         st.cfg = self._config(plan, st, spec)
         # _rebuild carries history from the old list; pad the old arrays to the new length first
-        st.z = sim._helper("rebuild", st.cfg)(sim._pad_pairs(st.z, cap))
+        st.z = _helper("rebuild", st.cfg)(_pad_pairs(st.z, cap))
 
     def _resize_windows(self, plan: _SoftPlan, st: _SoftState) -> None:
         """Grow the window capacities after a chunk in which a window overflowed (it was redone
@@ -270,7 +401,7 @@ class SoftSphere(Engine):
         init, _ = ig.make_stepper(st.cfg)
         z0 = jnp.zeros((n, 2))
         eq_one = jax.tree_util.tree_map(lambda x: x[0], plan.params_eq)
-        template = jax.eval_shape(lambda: sim._stack([init(z0, z0, jnp.zeros(n), eq_one)] * b))
+        template = jax.eval_shape(lambda: sim.stack([init(z0, z0, jnp.zeros(n), eq_one)] * b))
         leaves = [jnp.asarray(arrays[f"leaf{i}"]) for i in range(len(arrays))]
         st.z = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), leaves)
         return st
