@@ -50,12 +50,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from ._rng import _GOLDEN, _M1, _M2
 from .dsmc_sequential import _ZIG_F, _ZIG_K, _ZIG_R, _ZIG_W, _normal
 
-__all__ = ["advance", "observe", "min_distance", "compiled_signatures", "COUNT_NAMES", "OVERLAP_TOL", "LOG_COLUMNS"]
+__all__ = ["advance", "observe", "min_distance", "compiled_signatures", "COUNT_NAMES", "PROFILE_NAMES", "OVERLAP_TOL",
+           "LOG_COLUMNS"]
 
 #: overlap / sigma beyond which a collision counts as an overlap correction
 OVERLAP_TOL = 1e-9
@@ -68,6 +71,12 @@ CELL_SIDE = 1.0
 COUNT_NAMES = ("collisions", "cell_crossings", "kicks", "stale_events", "guarded_collisions",
                "overlap_corrections", "predictions", "full_rebuilds")
 _C_COLL, _C_CROSS, _C_KICK, _C_STALE, _C_GUARD, _C_CORR, _C_PRED, _C_REBUILD = range(8)
+
+#: rows of the optional profile (``advance(profile=...)``, int64 (len, 2): cycles, events): the
+#: time of each event type from its pop to its last heap update (predictions included), the
+#: heap updates alone (a part of the four before), and the samples at the targets
+PROFILE_NAMES = ("collisions", "kicks", "cell_crossings", "stale_events", "heap_updates", "samples")
+_P_COLL, _P_KICK, _P_CROSS, _P_STALE, _P_HEAP, _P_SAMPLE = range(6)
 
 #: columns of the optional collision log: i, j, n_x, n_y, v_i (2), v_j (2), w_i, w_j before,
 #: v_i (2), v_j (2), w_i, w_j after, r_n used
@@ -88,6 +97,15 @@ def _word(base, counter):
 @njit(inline="always")
 def _uniform(z):
     return (np.float64(z >> np.uint64(11)) + 0.5) * _INV53
+
+
+@intrinsic
+def _cycles(typingctx):
+    """The CPU's time-stamp counter (LLVM readcyclecounter) [cycles]: the profile's clock (~20 cycles a read)."""
+    def codegen(context, builder, signature, args):
+        fn = builder.module.declare_intrinsic("llvm.readcyclecounter", fnty=ir.FunctionType(ir.IntType(64), []))
+        return builder.call(fn, [])
+    return types.int64(), codegen
 
 
 # ------------------------------------------------------------------------------ indexed heap
@@ -479,13 +497,14 @@ def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, o
 
 @njit(**_JIT)
 def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
-             base, counter, next_kick, lc, counts, stats, out_tr, out_rot, out_loc, out_coll, log,
+             base, counter, next_kick, lc, counts, stats, out_tr, out_rot, out_loc, out_coll, log, prof,
              zk, zw, zf, zr):
     """Advance one system through the target times ``targets`` (increasing, from t = 0 of the call).
 
     In place: pos (N, 2) in [0, L) at t = 0 -> at targets[-1]; vel, w; age (N,) time since each
     disc's last collision (TC model; updated). counts (int64, COUNT_NAMES) and stats[0] (largest
-    overlap / sigma) accumulate. Returns (counter, time from targets[-1] to the next kick).
+    overlap / sigma) accumulate; prof (int64 (len(PROFILE_NAMES), 2), or (0, 2): off) accumulates
+    cycles and events per event type. Returns (counter, time from targets[-1] to the next kick).
     """
     N = pos_io.shape[0]
     M = int(math.floor(box / max(cell_side, sigma)))
@@ -540,10 +559,16 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
         next_kick = math.inf
     n_log = 0
     cap_log = log.shape[0]
+    on = prof.shape[0] > 0
+    c0 = np.int64(0)
+    c1 = np.int64(0)
+    ptype = 0
     t = 0.0
     for k in range(targets.shape[0]):
         t_target = targets[k]
         while True:
+            if on:
+                c0 = _cycles()
             i = heap[0]
             te = ev_time[i]
             p1 = -1
@@ -574,6 +599,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                     counter += np.uint64(1)
                     next_kick = t - math.log(u) / kick_rate
                     counts[_C_KICK] += 1
+                    ptype = _P_KICK
                 else:
                     amp = xi0 * math.sqrt(kick_dt)
                     mx = 0.0
@@ -597,6 +623,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                     counts[_C_REBUILD] += 1
                     counts[_C_KICK] += N
                     next_kick = t + kick_dt
+                    ptype = _P_KICK
             elif te >= t_target:
                 break
             elif ev_kind[i] == 0:
@@ -606,6 +633,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                     counts[_C_STALE] += 1
                     _move(i, t, pos, vel, tl)
                     p1 = i
+                    ptype = _P_STALE
                 else:
                     _collision(i, j, t, pos, vel, w, tl, tlast, count, counts, stats, log, n_log, box, sigma, r_n, rtm,
                                mu, tc, q, a, m)
@@ -613,6 +641,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                         n_log += 1
                     p1 = i
                     p2 = j
+                    ptype = _P_COLL
             else:
                 t = te
                 kind = ev_kind[i]
@@ -643,15 +672,29 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                 counts[_C_CROSS] += 1
                 p1 = i
                 f1 = -kind
+                ptype = _P_CROSS
             # the discs whose trajectories (or cells) changed predict their next events
             for r in range(2):
                 d = p1 if r == 0 else p2
                 if d >= 0:
                     _predict(d, t, f1 if r == 0 else 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    if on:
+                        c1 = _cycles()
                     _heap_update(heap, hpos, ev_time, d)
                     counts[_C_PRED] += 1
+                    if on:
+                        prof[_P_HEAP, 0] += _cycles() - c1
+                        prof[_P_HEAP, 1] += 1
+            if on:
+                prof[ptype, 0] += _cycles() - c0
+                prof[ptype, 1] += 1
+        if on:
+            c0 = _cycles()
         t = t_target
         _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, out_loc, k)
+        if on:
+            prof[_P_SAMPLE, 0] += _cycles() - c0
+            prof[_P_SAMPLE, 1] += 1
         out_coll[k] = counts[_C_COLL]
     # end of the call: every disc at t, inside the box
     for p in range(N):
@@ -740,7 +783,7 @@ def compiled_signatures() -> int:
 
 
 def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode=0,
-            kick_dt=0.0, base, counter, next_kick, local_cells, counts, stats, log=None, cell_side=None):
+            kick_dt=0.0, base, counter, next_kick, local_cells, counts, stats, log=None, cell_side=None, profile=None):
     """Advance one system through ``targets`` [time, from 0 at the call's start] (NumPy, in place).
 
     Args: pos (N, 2) in [0, box), vel (N, 2), w (N,), age (N,) [float64, C-contiguous, updated in
@@ -749,7 +792,9 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     per time] (kick_mode 0) or kick_dt (kick_mode 1: every disc every kick_dt); base, counter:
     the random stream; next_kick: time from t = 0 to the first kick; local_cells: grid of the
     local temperature; counts (int64, ``COUNT_NAMES``) and stats (float64, [max overlap / sigma])
-    accumulate; log: optional (cap, LOG_COLUMNS) array filled with the first cap collisions.
+    accumulate; log: optional (cap, LOG_COLUMNS) array filled with the first cap collisions;
+    profile: optional int64 (len(PROFILE_NAMES), 2) array accumulating [cycles, events] per event
+    type (the kernel reads the time-stamp counter around each event only when it is given).
 
     Returns (samples, counter, next_kick) with samples a dict of (K,) arrays T_tr, T_rot,
     T_tr_local [energy] and collisions (cumulative ``counts[0]``) at the targets.
@@ -758,6 +803,8 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     out = {"T_tr": np.empty(K), "T_rot": np.empty(K), "T_tr_local": np.empty(K), "collisions": np.empty(K, np.int64)}
     if log is None:
         log = np.zeros((0, LOG_COLUMNS))
+    if profile is None:
+        profile = np.zeros((0, 2), np.int64)
     cell_side = cell_size(pos.shape[0], box, sigma) if cell_side is None else cell_side
     if int(math.floor(box / max(cell_side, sigma))) < 3:
         raise ValueError(f"box = {box:g} holds fewer than 3 cells of side {max(cell_side, sigma):g}")
@@ -766,5 +813,5 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
                            float(mass), float(q), float(r_n), float(rtm), float(mu), float(tc), float(xi0),
                            float(kick_rate), int(kick_mode), float(kick_dt), np.uint64(base), np.uint64(counter),
                            float(next_kick), int(local_cells), counts, stats, out["T_tr"], out["T_rot"],
-                           out["T_tr_local"], out["collisions"], log, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
+                           out["T_tr_local"], out["collisions"], log, profile, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
     return out, int(counter), float(nk)

@@ -1,0 +1,124 @@
+"""ED kernel speed before and after, in one process, with the time split per event type.
+
+N = 11025, phi = 0.34, paper-fig2-rtm0.4 (r_n = 0.95, r_t^m = 0.4, mu = 0.5, xi0 = 1) in its
+driven steady state (elastic equilibration, then 15 driven time units with the engine's
+defaults). From that one state the reference kernel (``roughgas/ed_kernel.py`` at commit
+``--ref``, loaded from git) and this tree's kernel run the same ``--time`` time units in turn
+(``--repeats`` alternations), each timed by the thread's CPU time (``time.thread_time``: the
+host is shared) with the event counts. One more run of this tree's kernel with its profile on
+reads the time-stamp counter around every event: cycles per event type (pop to the last heap
+update, the two predictions included), heap updates alone, samples; the shares are those of
+the cycles (the profiled run's own total CPU time is reported beside them).
+
+    PYTHONPATH=src python benchmarks/ed/profile.py [--ref COMMIT] [--time 10] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import machine  # noqa: E402
+from speed import steady_start  # noqa: E402
+
+from roughgas import ed  # noqa: E402
+from roughgas import ed_kernel as K  # noqa: E402
+from roughgas.scenes import load_scene  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def reference_kernel(commit: str):
+    """``roughgas.ed_kernel`` as of ``commit``, imported as roughgas._ed_kernel_ref (its relative
+    imports resolve in this tree's package, which they share)."""
+    src = subprocess.run(["git", "-C", str(REPO), "show", f"{commit}:src/roughgas/ed_kernel.py"], check=True,
+                         capture_output=True, text=True).stdout
+    d = Path(tempfile.mkdtemp(prefix="ed_ref_"))
+    f = d / "_ed_kernel_ref.py"
+    f.write_text(src)
+    spec = importlib.util.spec_from_file_location("roughgas._ed_kernel_ref", f)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def run(kern, plan, st, duration, profile=False):
+    s = plan.scenes[0]
+    pos, vel, w, age = (np.array(x[0]) for x in (st.pos, st.vel, st.w, st.age))
+    counts = np.zeros(len(kern.COUNT_NAMES), np.int64)
+    kw = dict(box=plan.box, sigma=1.0, mass=1.0, q=0.4, r_n=s.collision.normal_restitution,
+              rtm=s.collision.max_tangential_restitution, mu=s.collision.friction, tc=float(plan.tc[0]),
+              xi0=s.driving.xi0, kick_rate=float(plan.kick_rate[0]), base=ed._seed_base(s.protocol.seed),
+              counter=int(st.counter[0]), next_kick=float(st.next_kick[0]), local_cells=plan.local_cells,
+              counts=counts, stats=np.zeros(1))
+    prof = None
+    if profile:
+        prof = np.zeros((len(K.PROFILE_NAMES), 2), np.int64)
+        kw["profile"] = prof
+    targets = np.arange(1, int(round(duration / 0.1)) + 1) * 0.1
+    load = os.getloadavg()[0]
+    w0, c0 = time.perf_counter(), time.thread_time()
+    out, _, _ = kern.advance(pos, vel, w, age, targets, **kw)
+    cpu, wall = time.thread_time() - c0, time.perf_counter() - w0
+    c = dict(zip(kern.COUNT_NAMES, (int(x) for x in counts)))
+    r = dict(cpu_s=cpu, wall_s=wall, load1=load, T_tr=float(np.mean(out["T_tr"])),
+             collisions_per_cpu_s=c["collisions"] / cpu, counts=c, final_pos_checksum=float(np.sum(pos)))
+    if profile:
+        r["profile"] = {n: {"cycles": int(prof[k, 0]), "events": int(prof[k, 1])} for k, n in enumerate(K.PROFILE_NAMES)}
+    return r
+
+
+def split(r):
+    """Shares of the profiled cycles and ns per event (at the profiled run's cycles per CPU second)."""
+    p = r["profile"]
+    total = sum(p[n]["cycles"] for n in ("collisions", "kicks", "cell_crossings", "stale_events", "samples"))
+    hz = total / r["cpu_s"]
+    return {n: {"share": p[n]["cycles"] / total, "ns_per_event": 1e9 * p[n]["cycles"] / hz / max(p[n]["events"], 1),
+                "events": p[n]["events"]} for n in K.PROFILE_NAMES} | {"cycles_per_cpu_s": hz}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--ref", default="38d6d27")
+    ap.add_argument("--time", type=float, default=10.0)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=str(Path(__file__).with_name("profile.json")))
+    args = ap.parse_args()
+    ref = reference_kernel(args.ref)
+    scene = load_scene("paper-fig2-rtm0.4")
+    eng, plan, st = steady_start(scene)
+    run(ref, plan, st, 0.2)
+    run(K, plan, st, 0.2)
+    run(K, plan, st, 0.2, profile=True)
+    runs = {"before": [], "after": []}
+    for _ in range(args.repeats):
+        for name, kern in (("before", ref), ("after", K)):
+            r = run(kern, plan, st, args.time)
+            runs[name].append(r)
+            print(name, json.dumps({k: r[k] for k in ("cpu_s", "collisions_per_cpu_s", "load1")}), r["counts"], flush=True)
+    prof = run(K, plan, st, args.time, profile=True)
+    sp = split(prof)
+    med = {n: float(np.median([r["collisions_per_cpu_s"] for r in v])) for n, v in runs.items()}
+    result = {"machine": machine(), "scene": scene.name, "N": scene.particles.N, "ref_commit": args.ref,
+              "duration": args.time, "runs": runs, "median_collisions_per_cpu_s": med,
+              "speedup_median": med["after"] / med["before"], "profiled_run": prof, "split_after": sp}
+    Path(args.out).write_text(json.dumps(result, indent=1))
+    print(json.dumps(sp, indent=1))
+    print("median collisions per CPU s:", med, "speedup", med["after"] / med["before"])
+
+
+if __name__ == "__main__":
+    main()
