@@ -111,59 +111,76 @@ def _cycles(typingctx):
 # ------------------------------------------------------------------------------ indexed heap
 
 
+# A 4-ary min-heap over the discs, each node holding its key beside the disc's index (hkey[p] =
+# key[heap[p]]): a sift compares keys in the heap's own array (the four children share one cache
+# line) instead of reading key[] at random, and is ~log4 N = 6.7 levels deep at N = 11025
+# instead of 13. hpos[i] is disc i's node.
+
+
 @njit(inline="always")
-def _sift_up(heap, hpos, key, p):
-    i = heap[p]
-    ki = key[i]
+def _sift_up(heap, hkey, hpos, p, i, ki):
+    """Place disc i with key ki at node p or above it."""
     while p > 0:
-        parent = (p - 1) >> 1
-        j = heap[parent]
-        if key[j] <= ki:
+        parent = (p - 1) >> 2
+        if hkey[parent] <= ki:
             break
+        j = heap[parent]
         heap[p] = j
+        hkey[p] = hkey[parent]
         hpos[j] = p
         p = parent
     heap[p] = i
+    hkey[p] = ki
     hpos[i] = p
 
 
 @njit(inline="always")
-def _sift_down(heap, hpos, key, p):
+def _sift_down(heap, hkey, hpos, p, i, ki):
+    """Place disc i with key ki at node p or below it."""
     n = heap.shape[0]
-    i = heap[p]
-    ki = key[i]
     while True:
-        c = 2 * p + 1
+        c = 4 * p + 1
         if c >= n:
             break
-        if c + 1 < n and key[heap[c + 1]] < key[heap[c]]:
-            c += 1
-        j = heap[c]
-        if key[j] >= ki:
+        e = min(c + 4, n)
+        best = c
+        kb = hkey[c]
+        for d in range(c + 1, e):
+            if hkey[d] < kb:
+                kb = hkey[d]
+                best = d
+        if kb >= ki:
             break
+        j = heap[best]
         heap[p] = j
+        hkey[p] = kb
         hpos[j] = p
-        p = c
+        p = best
     heap[p] = i
+    hkey[p] = ki
     hpos[i] = p
 
 
 @njit(inline="always")
-def _heap_update(heap, hpos, key, i):
+def _heap_update(heap, hkey, hpos, key, i):
     """Restore the heap after key[i] changed (either direction)."""
     p = hpos[i]
-    _sift_up(heap, hpos, key, p)
-    _sift_down(heap, hpos, key, hpos[i])
+    ki = key[i]
+    if p > 0 and ki < hkey[(p - 1) >> 2]:
+        _sift_up(heap, hkey, hpos, p, i, ki)
+    else:
+        _sift_down(heap, hkey, hpos, p, i, ki)
 
 
 @njit(inline="always")
-def _heapify(heap, hpos, key):
+def _heapify(heap, hkey, hpos, key):
     n = heap.shape[0]
     for i in range(n):
         heap[i] = i
+        hkey[i] = key[i]
         hpos[i] = i
-    for p in range(n // 2 - 1, -1, -1):
-        _sift_down(heap, hpos, key, p)
+    for p in range((n - 2) // 4, -1, -1):
+        _sift_down(heap, hkey, hpos, p, heap[p], hkey[p])
 
 
 @njit(**_JIT)
@@ -178,32 +195,37 @@ def _normal_pair(base, counter, zk, zw, zf, zr):
 
 
 @njit(inline="always")
-def _cell_insert(head, nxt, prv, c, i):
-    h = head[c]
-    nxt[i] = h
-    prv[i] = -1
-    if h >= 0:
-        prv[h] = i
-    head[c] = i
+def _cell_insert(cells, slot, c, i):
+    """Disc i joins cell c: cells[c, 0] members listed in cells[c, 1:], i at slot[i]."""
+    k = cells[c, 0] + 1
+    cells[c, k] = i
+    cells[c, 0] = k
+    slot[i] = k
 
 
 @njit(inline="always")
-def _cell_remove(head, nxt, prv, c, i):
-    a = prv[i]
-    b = nxt[i]
-    if a >= 0:
-        nxt[a] = b
-    else:
-        head[c] = b
-    if b >= 0:
-        prv[b] = a
+def _cell_remove(cells, slot, c, i):
+    """Disc i leaves cell c: the last member takes its slot."""
+    n = cells[c, 0]
+    k = slot[i]
+    last = cells[c, n]
+    cells[c, k] = last
+    slot[last] = k
+    cells[c, 0] = n - 1
+
+
+def cell_capacity(ell: float, sigma: float) -> int:
+    """Most discs whose centres lie in a cell of side ell [length]: their disjoint discs of
+    diameter sigma fit in a square of side ell + sigma, so n <= 4 (ell/sigma + 1)^2 / pi (+1 for
+    round-off at contact)."""
+    return int(math.floor(4.0 * (ell / sigma + 1.0) ** 2 / math.pi)) + 1
 
 
 # ------------------------------------------------------------------------------ prediction
 
 
 @njit(inline="always")
-def _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner):
+def _scan(i, t, gx, gy, pos, vel, tl, cells, slot, M, box, sig2, best, partner):
     """The earliest collision of disc i (at time t) with the discs of cell (gx, gy) (wrapped)
     if earlier than ``best`` (time from t): returns (best, partner)."""
     if gx < 0:
@@ -219,8 +241,9 @@ def _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner):
     yi = pos[i, 1]
     vxi = vel[i, 0]
     vyi = vel[i, 1]
-    j = head[gx * M + gy]
-    while j >= 0:
+    c = gx * M + gy
+    for k in range(1, cells[c, 0] + 1):
+        j = cells[c, k]
         dtj = t - tl[j]
         dx = xi - (pos[j, 0] + vel[j, 0] * dtj)
         dy = yi - (pos[j, 1] + vel[j, 1] * dtj)
@@ -244,7 +267,6 @@ def _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner):
         take = (b < 0.0) & (disc >= 0.0) & (tc < best) & (j != i)
         best = tc if take else best
         partner = j if take else partner
-        j = nxt[j]
     return best, partner
 
 
@@ -275,7 +297,7 @@ def _walls(i, pos, vel, cx, cy, ell):
 
 
 @njit(inline="always")
-def _predict(i, t, full, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount,
+def _predict(i, t, full, pos, vel, tl, cx, cy, cells, slot, count, col_time, col_partner, col_pcount,
              ev_time, ev_kind, M, ell, box, sig2):
     """Next event of disc i (moved to t): ev_time[i], ev_kind[i] (0 collision, 1-4 a cell wall).
 
@@ -289,7 +311,7 @@ def _predict(i, t, full, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_p
         partner = -1
         for ox in range(-1, 2):
             for oy in range(-1, 2):
-                best, partner = _scan(i, t, cx[i] + ox, cy[i] + oy, pos, vel, tl, head, nxt, M, box, sig2, best, partner)
+                best, partner = _scan(i, t, cx[i] + ox, cy[i] + oy, pos, vel, tl, cells, slot, M, box, sig2, best, partner)
         if partner >= 0:
             col_pcount[i] = count[partner]
     else:
@@ -310,7 +332,7 @@ def _predict(i, t, full, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_p
             else:
                 gx = cx[i] + o
                 gy = cy[i] - 1
-            best, partner = _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner)
+            best, partner = _scan(i, t, gx, gy, pos, vel, tl, cells, slot, M, box, sig2, best, partner)
         if best < best0:  # a new partner (else the kept one keeps the counter it was predicted with)
             col_pcount[i] = count[partner]
     col_partner[i] = partner
@@ -325,10 +347,10 @@ def _predict(i, t, full, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_p
 
 
 @njit(**_JIT)
-def _predict_all(t, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2):
+def _predict_all(t, pos, vel, tl, cx, cy, cells, slot, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2):
     """Every disc's next event (all at time t)."""
     for p in range(pos.shape[0]):
-        _predict(p, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+        _predict(p, t, 1, pos, vel, tl, cx, cy, cells, slot, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
 
 
 @njit(inline="always")
@@ -496,7 +518,7 @@ def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, o
 
 
 @njit(**_JIT)
-def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
+def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, cell_cap, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
              base, counter, next_kick, lc, counts, stats, out_tr, out_rot, out_loc, out_coll, log, prof,
              zk, zw, zf, zr):
     """Advance one system through the target times ``targets`` (increasing, from t = 0 of the call).
@@ -531,9 +553,10 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
         tlast[p] = -age[p]
     cx = np.empty(N, np.int32)
     cy = np.empty(N, np.int32)
-    head = np.full(M * M, -1, np.int32)
-    nxt = np.empty(N, np.int32)
-    prv = np.empty(N, np.int32)
+    # cell members as one row per cell (count, then members; 64-byte rows for the usual
+    # capacity): the 9 cells of a prediction are 9 independent loads, not a chain of pointers
+    cells = np.zeros((M * M, max(cell_cap + 1, 16)), np.int32)
+    slot = np.empty(N, np.int32)
     count = np.zeros(N, np.int32)
     ev_time = np.empty(N)
     ev_kind = np.empty(N, np.int8)
@@ -541,6 +564,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
     col_partner = np.full(N, -1, np.int32)
     col_pcount = np.zeros(N, np.int32)
     heap = np.empty(N, np.int32)
+    hkey = np.empty(N)
     hpos = np.empty(N, np.int32)
     cnt = np.empty(lc * lc)
     us = np.empty((lc * lc, 2))
@@ -550,10 +574,10 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
         gy = min(max(int(math.floor(pos[p, 1] / ell)), 0), M - 1)
         cx[p] = gx
         cy[p] = gy
-        _cell_insert(head, nxt, prv, gx * M + gy, p)
-    _predict_all(0.0, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+        _cell_insert(cells, slot, gx * M + gy, p)
+    _predict_all(0.0, pos, vel, tl, cx, cy, cells, slot, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
     counts[_C_PRED] += N
-    _heapify(heap, hpos, ev_time)
+    _heapify(heap, hkey, hpos, ev_time)
     kicks_on = xi0 > 0.0 and (kick_rate > 0.0 or kick_mode == 1)
     if not kicks_on:
         next_kick = math.inf
@@ -570,7 +594,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
             if on:
                 c0 = _cycles()
             i = heap[0]
-            te = ev_time[i]
+            te = hkey[0]
             p1 = -1
             p2 = -1
             f1 = 1
@@ -617,8 +641,8 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                         vel[p, 0] += amp * (zbuf[p, 0] - mx)
                         vel[p, 1] += amp * (zbuf[p, 1] - my)
                         count[p] += 1
-                    _predict_all(t, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
-                    _heapify(heap, hpos, ev_time)
+                    _predict_all(t, pos, vel, tl, cx, cy, cells, slot, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    _heapify(heap, hkey, hpos, ev_time)
                     counts[_C_PRED] += N
                     counts[_C_REBUILD] += 1
                     counts[_C_KICK] += N
@@ -667,8 +691,8 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                     if cy[i] < 0:
                         cy[i] = M - 1
                         pos[i, 1] += box
-                _cell_remove(head, nxt, prv, c_old, i)
-                _cell_insert(head, nxt, prv, cx[i] * M + cy[i], i)
+                _cell_remove(cells, slot, c_old, i)
+                _cell_insert(cells, slot, cx[i] * M + cy[i], i)
                 counts[_C_CROSS] += 1
                 p1 = i
                 f1 = -kind
@@ -677,10 +701,10 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
             for r in range(2):
                 d = p1 if r == 0 else p2
                 if d >= 0:
-                    _predict(d, t, f1 if r == 0 else 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    _predict(d, t, f1 if r == 0 else 1, pos, vel, tl, cx, cy, cells, slot, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
                     if on:
                         c1 = _cycles()
-                    _heap_update(heap, hpos, ev_time, d)
+                    _heap_update(heap, hkey, hpos, ev_time, d)
                     counts[_C_PRED] += 1
                     if on:
                         prof[_P_HEAP, 0] += _cycles() - c1
@@ -809,7 +833,7 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     if int(math.floor(box / max(cell_side, sigma))) < 3:
         raise ValueError(f"box = {box:g} holds fewer than 3 cells of side {max(cell_side, sigma):g}")
     counter, nk = _advance(pos, vel, w, age, np.ascontiguousarray(targets, np.float64), float(box), float(sigma),
-                           float(cell_side),
+                           float(cell_side), cell_capacity(box / int(math.floor(box / max(cell_side, sigma))), sigma),
                            float(mass), float(q), float(r_n), float(rtm), float(mu), float(tc), float(xi0),
                            float(kick_rate), int(kick_mode), float(kick_dt), np.uint64(base), np.uint64(counter),
                            float(next_kick), int(local_cells), counts, stats, out["T_tr"], out["T_rot"],
