@@ -2,15 +2,18 @@
 
 N = 11025, phi = 0.34, paper-fig2-rtm0.4 (r_n = 0.95, r_t^m = 0.4, mu = 0.5, xi0 = 1) in its
 driven steady state (elastic equilibration, then 15 driven time units with the engine's
-defaults). From that one state the reference kernel (``roughgas/ed_kernel.py`` at commit
-``--ref``, loaded from git) and this tree's kernel run the same ``--time`` time units in turn
-(``--repeats`` alternations), each timed by the thread's CPU time (``time.thread_time``: the
-host is shared) with the event counts. One more run of this tree's kernel with its profile on
-reads the time-stamp counter around every event: cycles per event type (pop to the last heap
-update, the two predictions included), heap updates alone, samples; the shares are those of
-the cycles (the profiled run's own total CPU time is reported beside them).
+defaults). From that one state the reference kernels (``roughgas/ed_kernel.py`` at the commits
+``--ref``, loaded from git; the first is "before") and this tree's kernel ("after") run the
+same ``--time`` time units in turn (``--repeats`` alternations), each timed by the thread's CPU
+time (``time.thread_time``: the host is shared) with the event counts and a checksum of the
+final positions (the same trajectory gives the same sum). Each kernel that has the profile
+(``PROFILE_NAMES``) runs once more with it on: the time-stamp counter read around every event
+gives cycles per event type (pop to the last heap update, the predictions included), of the
+heap updates alone, and of the samples; shares are of those cycles, ns per event converts them
+at the run's cycles per CPU second (cycles count wall time: when the thread is descheduled
+they run on, so on a loaded host the shares are the reliable part).
 
-    PYTHONPATH=src python benchmarks/ed/profile.py [--ref COMMIT] [--time 10] [--repeats 3]
+    PYTHONPATH=src python benchmarks/ed/profile.py [--ref C1 C2] [--time 10] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -55,13 +58,14 @@ def reference_kernel(commit: str):
     return mod
 
 
-def run(kern, plan, st, duration, profile=False):
+def run(kern, plan, st, duration, profile=False, kicks=None):
     s = plan.scenes[0]
     pos, vel, w, age = (np.array(x[0]) for x in (st.pos, st.vel, st.w, st.age))
     counts = np.zeros(len(kern.COUNT_NAMES), np.int64)
     kw = dict(box=plan.box, sigma=1.0, mass=1.0, q=0.4, r_n=s.collision.normal_restitution,
               rtm=s.collision.max_tangential_restitution, mu=s.collision.friction, tc=float(plan.tc[0]),
-              xi0=s.driving.xi0, kick_rate=float(plan.kick_rate[0]), base=ed._seed_base(s.protocol.seed),
+              xi0=s.driving.xi0,
+              kick_rate=float(plan.kick_rate[0]) * (1.0 if kicks is None else kicks / plan.kicks_mft), base=ed._seed_base(s.protocol.seed),
               counter=int(st.counter[0]), next_kick=float(st.next_kick[0]), local_cells=plan.local_cells,
               counts=counts, stats=np.zeros(1))
     prof = None
@@ -92,32 +96,39 @@ def split(r):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--ref", default="38d6d27")
+    ap.add_argument("--ref", nargs="+", default=["38d6d27", "ae1e7fe"])
     ap.add_argument("--time", type=float, default=10.0)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default=str(Path(__file__).with_name("profile.json")))
     args = ap.parse_args()
-    ref = reference_kernel(args.ref)
+    kernels = {"before": reference_kernel(args.ref[0])}
+    for c in args.ref[1:]:
+        kernels[c] = reference_kernel(c)
+    kernels["after"] = K
     scene = load_scene("paper-fig2-rtm0.4")
     eng, plan, st = steady_start(scene)
-    run(ref, plan, st, 0.2)
-    run(K, plan, st, 0.2)
-    run(K, plan, st, 0.2, profile=True)
-    runs = {"before": [], "after": []}
+    for kern in kernels.values():  # compile (or load from the cache) and warm
+        run(kern, plan, st, 0.2, profile=hasattr(kern, "PROFILE_NAMES"))
+    variants = {n: (k, None) for n, k in kernels.items()}
+    variants["after, ed_kicks 0.25"] = (K, 0.25)  # the knob's speed (the default stays 1: see README)
+    runs = {n: [] for n in variants}
     for _ in range(args.repeats):
-        for name, kern in (("before", ref), ("after", K)):
-            r = run(kern, plan, st, args.time)
+        for name, (kern, kicks) in variants.items():
+            r = run(kern, plan, st, args.time, kicks=kicks)
             runs[name].append(r)
-            print(name, json.dumps({k: r[k] for k in ("cpu_s", "collisions_per_cpu_s", "load1")}), r["counts"], flush=True)
-    prof = run(K, plan, st, args.time, profile=True)
-    sp = split(prof)
+            print(name, json.dumps({k: r[k] for k in ("cpu_s", "collisions_per_cpu_s", "load1")}), flush=True)
+    prof = {n: run(k, plan, st, args.time, profile=True) for n, k in kernels.items() if hasattr(k, "PROFILE_NAMES")}
+    sp = {n: split(r) for n, r in prof.items()}
     med = {n: float(np.median([r["collisions_per_cpu_s"] for r in v])) for n, v in runs.items()}
-    result = {"machine": machine(), "scene": scene.name, "N": scene.particles.N, "ref_commit": args.ref,
-              "duration": args.time, "runs": runs, "median_collisions_per_cpu_s": med,
-              "speedup_median": med["after"] / med["before"], "profiled_run": prof, "split_after": sp}
+    best = {n: float(np.max([r["collisions_per_cpu_s"] for r in v])) for n, v in runs.items()}
+    result = {"machine": machine(), "scene": scene.name, "N": scene.particles.N, "ref_commits": args.ref,
+              "duration": args.time, "median_collisions_per_cpu_s": med, "best_collisions_per_cpu_s": best,
+              "speedup_median": med["after"] / med["before"], "speedup_best": best["after"] / best["before"],
+              "same_trajectory": len({r["final_pos_checksum"] for n in kernels for r in runs[n]}) == 1,
+              "split": sp, "runs": runs, "profiled_runs": prof}
     Path(args.out).write_text(json.dumps(result, indent=1))
     print(json.dumps(sp, indent=1))
-    print("median collisions per CPU s:", med, "speedup", med["after"] / med["before"])
+    print("median collisions per CPU s:", med, "best", best, "speedup", result["speedup_median"], result["speedup_best"])
 
 
 if __name__ == "__main__":

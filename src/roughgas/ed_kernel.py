@@ -11,7 +11,8 @@ Events. Each disc i has exactly one pending event, the earliest of
     overlapping, approaching pair (r^2 < sigma^2 from round-off) gets t = 0: it collides now);
   * the crossing of a wall of its cell (cells of side l = L / M >= sigma, M = floor(L / sigma),
     so a disc can only meet discs of its 3 x 3 neighbourhood before one of them changes cell).
-The pending events sit in an indexed binary min-heap over the discs (O(log N) per update).
+The pending events sit in an indexed 4-ary min-heap over the discs, keys stored in the heap
+(O(log N) per update).
 Positions are lazy: disc i stores r_i at its own time t_i; r_i(t) = r_i + v_i (t - t_i).
 Every collision and kick bumps the disc's event counter; a predicted collision records the
 partner's counter and is discarded as stale (and its disc re-predicted) when that changed.
@@ -36,9 +37,10 @@ re-predicts only its two discs. ``kick_mode`` 1 (the fixed-interval reference, O
 every disc is kicked every ``kick_dt`` by xi0 sqrt(kick_dt) (z_i - mean z) and the whole
 calendar is predicted again.
 
-A call starts from positions at one common time (t = 0 of the call) and rebuilds cells, counters
-and the calendar from them, and ends with every disc moved to the last target time; so a run
-cut into calls (checkpoint / resume) executes the same operations as one cut the same way.
+A call starts from positions at one common time (t = 0 of the call), sorts the discs by cell
+(memory locality; kicks and the log use the discs' labels, so the order changes no trajectory),
+rebuilds cells, counters and the calendar from them, and ends with every disc moved to the last
+target time; so a run cut into calls (checkpoint / resume) executes the same operations as one cut the same way.
 
 Random numbers: the SplitMix64 stream of ``roughgas._rng`` (word k = mix(base + k golden));
 normals by the ziggurat of ``roughgas.dsmc_sequential``; the counter advances by every word
@@ -195,37 +197,32 @@ def _normal_pair(base, counter, zk, zw, zf, zr):
 
 
 @njit(inline="always")
-def _cell_insert(cells, slot, c, i):
-    """Disc i joins cell c: cells[c, 0] members listed in cells[c, 1:], i at slot[i]."""
-    k = cells[c, 0] + 1
-    cells[c, k] = i
-    cells[c, 0] = k
-    slot[i] = k
+def _cell_insert(head, nxt, prv, c, i):
+    h = head[c]
+    nxt[i] = h
+    prv[i] = -1
+    if h >= 0:
+        prv[h] = i
+    head[c] = i
 
 
 @njit(inline="always")
-def _cell_remove(cells, slot, c, i):
-    """Disc i leaves cell c: the last member takes its slot."""
-    n = cells[c, 0]
-    k = slot[i]
-    last = cells[c, n]
-    cells[c, k] = last
-    slot[last] = k
-    cells[c, 0] = n - 1
-
-
-def cell_capacity(ell: float, sigma: float) -> int:
-    """Most discs whose centres lie in a cell of side ell [length]: their disjoint discs of
-    diameter sigma fit in a square of side ell + sigma, so n <= 4 (ell/sigma + 1)^2 / pi (+1 for
-    round-off at contact)."""
-    return int(math.floor(4.0 * (ell / sigma + 1.0) ** 2 / math.pi)) + 1
+def _cell_remove(head, nxt, prv, c, i):
+    a = prv[i]
+    b = nxt[i]
+    if a >= 0:
+        nxt[a] = b
+    else:
+        head[c] = b
+    if b >= 0:
+        prv[b] = a
 
 
 # ------------------------------------------------------------------------------ prediction
 
 
 @njit(inline="always")
-def _scan(i, t, gx, gy, pos, vel, tl, cells, slot, M, box, sig2, best, partner):
+def _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner):
     """The earliest collision of disc i (at time t) with the discs of cell (gx, gy) (wrapped)
     if earlier than ``best`` (time from t): returns (best, partner)."""
     if gx < 0:
@@ -241,9 +238,8 @@ def _scan(i, t, gx, gy, pos, vel, tl, cells, slot, M, box, sig2, best, partner):
     yi = pos[i, 1]
     vxi = vel[i, 0]
     vyi = vel[i, 1]
-    c = gx * M + gy
-    for k in range(1, cells[c, 0] + 1):
-        j = cells[c, k]
+    j = head[gx * M + gy]
+    while j >= 0:
         dtj = t - tl[j]
         dx = xi - (pos[j, 0] + vel[j, 0] * dtj)
         dy = yi - (pos[j, 1] + vel[j, 1] * dtj)
@@ -267,6 +263,7 @@ def _scan(i, t, gx, gy, pos, vel, tl, cells, slot, M, box, sig2, best, partner):
         take = (b < 0.0) & (disc >= 0.0) & (tc < best) & (j != i)
         best = tc if take else best
         partner = j if take else partner
+        j = nxt[j]
     return best, partner
 
 
@@ -297,7 +294,7 @@ def _walls(i, pos, vel, cx, cy, ell):
 
 
 @njit(inline="always")
-def _predict(i, t, full, pos, vel, tl, cx, cy, cells, slot, count, col_time, col_partner, col_pcount,
+def _predict(i, t, full, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount,
              ev_time, ev_kind, M, ell, box, sig2):
     """Next event of disc i (moved to t): ev_time[i], ev_kind[i] (0 collision, 1-4 a cell wall).
 
@@ -311,7 +308,7 @@ def _predict(i, t, full, pos, vel, tl, cx, cy, cells, slot, count, col_time, col
         partner = -1
         for ox in range(-1, 2):
             for oy in range(-1, 2):
-                best, partner = _scan(i, t, cx[i] + ox, cy[i] + oy, pos, vel, tl, cells, slot, M, box, sig2, best, partner)
+                best, partner = _scan(i, t, cx[i] + ox, cy[i] + oy, pos, vel, tl, head, nxt, M, box, sig2, best, partner)
         if partner >= 0:
             col_pcount[i] = count[partner]
     else:
@@ -332,7 +329,7 @@ def _predict(i, t, full, pos, vel, tl, cx, cy, cells, slot, count, col_time, col
             else:
                 gx = cx[i] + o
                 gy = cy[i] - 1
-            best, partner = _scan(i, t, gx, gy, pos, vel, tl, cells, slot, M, box, sig2, best, partner)
+            best, partner = _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner)
         if best < best0:  # a new partner (else the kept one keeps the counter it was predicted with)
             col_pcount[i] = count[partner]
     col_partner[i] = partner
@@ -347,10 +344,10 @@ def _predict(i, t, full, pos, vel, tl, cx, cy, cells, slot, count, col_time, col
 
 
 @njit(**_JIT)
-def _predict_all(t, pos, vel, tl, cx, cy, cells, slot, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2):
+def _predict_all(t, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2):
     """Every disc's next event (all at time t)."""
     for p in range(pos.shape[0]):
-        _predict(p, t, 1, pos, vel, tl, cx, cy, cells, slot, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+        _predict(p, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
 
 
 @njit(inline="always")
@@ -518,7 +515,7 @@ def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, o
 
 
 @njit(**_JIT)
-def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, cell_cap, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
+def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, cell_side, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
              base, counter, next_kick, lc, counts, stats, out_tr, out_rot, out_loc, out_coll, log, prof,
              zk, zw, zf, zr):
     """Advance one system through the target times ``targets`` (increasing, from t = 0 of the call).
@@ -553,10 +550,9 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, cell_cap, m
         tlast[p] = -age[p]
     cx = np.empty(N, np.int32)
     cy = np.empty(N, np.int32)
-    # cell members as one row per cell (count, then members; 64-byte rows for the usual
-    # capacity): the 9 cells of a prediction are 9 independent loads, not a chain of pointers
-    cells = np.zeros((M * M, max(cell_cap + 1, 16)), np.int32)
-    slot = np.empty(N, np.int32)
+    head = np.full(M * M, -1, np.int32)
+    nxt = np.empty(N, np.int32)
+    prv = np.empty(N, np.int32)
     count = np.zeros(N, np.int32)
     ev_time = np.empty(N)
     ev_kind = np.empty(N, np.int8)
@@ -574,8 +570,8 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, cell_cap, m
         gy = min(max(int(math.floor(pos[p, 1] / ell)), 0), M - 1)
         cx[p] = gx
         cy[p] = gy
-        _cell_insert(cells, slot, gx * M + gy, p)
-    _predict_all(0.0, pos, vel, tl, cx, cy, cells, slot, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+        _cell_insert(head, nxt, prv, gx * M + gy, p)
+    _predict_all(0.0, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
     counts[_C_PRED] += N
     _heapify(heap, hkey, hpos, ev_time)
     kicks_on = xi0 > 0.0 and (kick_rate > 0.0 or kick_mode == 1)
@@ -607,6 +603,8 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, cell_cap, m
                     kj = np.int64(((z1 & np.uint64(0xFFFFFFFF)) * np.uint64(N - 1)) >> np.uint64(32))
                     if kj >= ki:
                         kj += 1
+                    ki = np.int64(inv[ki])  # the discs' labels -> the call's cell-sorted order
+                    kj = np.int64(inv[kj])
                     zx, zy, counter = _normal_pair(base, counter, zk, zw, zf, zr)
                     s = xi0 * math.sqrt(0.5 * (N - 1) / kick_rate)
                     _move(ki, t, pos, vel, tl)
@@ -628,7 +626,8 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, cell_cap, m
                     amp = xi0 * math.sqrt(kick_dt)
                     mx = 0.0
                     my = 0.0
-                    for p in range(N):
+                    for lab in range(N):
+                        p = inv[lab]
                         _move(p, t, pos, vel, tl)
                         zx, zy, counter = _normal_pair(base, counter, zk, zw, zf, zr)
                         zbuf[p, 0] = zx
@@ -641,7 +640,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, cell_cap, m
                         vel[p, 0] += amp * (zbuf[p, 0] - mx)
                         vel[p, 1] += amp * (zbuf[p, 1] - my)
                         count[p] += 1
-                    _predict_all(t, pos, vel, tl, cx, cy, cells, slot, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    _predict_all(t, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
                     _heapify(heap, hkey, hpos, ev_time)
                     counts[_C_PRED] += N
                     counts[_C_REBUILD] += 1
@@ -691,8 +690,8 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, cell_cap, m
                     if cy[i] < 0:
                         cy[i] = M - 1
                         pos[i, 1] += box
-                _cell_remove(cells, slot, c_old, i)
-                _cell_insert(cells, slot, cx[i] * M + cy[i], i)
+                _cell_remove(head, nxt, prv, c_old, i)
+                _cell_insert(head, nxt, prv, cx[i] * M + cy[i], i)
                 counts[_C_CROSS] += 1
                 p1 = i
                 f1 = -kind
@@ -701,7 +700,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, cell_cap, m
             for r in range(2):
                 d = p1 if r == 0 else p2
                 if d >= 0:
-                    _predict(d, t, f1 if r == 0 else 1, pos, vel, tl, cx, cy, cells, slot, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    _predict(d, t, f1 if r == 0 else 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
                     if on:
                         c1 = _cycles()
                     _heap_update(heap, hkey, hpos, ev_time, d)
@@ -823,6 +822,7 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     Returns (samples, counter, next_kick) with samples a dict of (K,) arrays T_tr, T_rot,
     T_tr_local [energy] and collisions (cumulative ``counts[0]``) at the targets.
     """
+    N = pos.shape[0]
     K = len(targets)
     out = {"T_tr": np.empty(K), "T_rot": np.empty(K), "T_tr_local": np.empty(K), "collisions": np.empty(K, np.int64)}
     if log is None:
@@ -832,10 +832,25 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     cell_side = cell_size(pos.shape[0], box, sigma) if cell_side is None else cell_side
     if int(math.floor(box / max(cell_side, sigma))) < 3:
         raise ValueError(f"box = {box:g} holds fewer than 3 cells of side {max(cell_side, sigma):g}")
-    counter, nk = _advance(pos, vel, w, age, np.ascontiguousarray(targets, np.float64), float(box), float(sigma),
-                           float(cell_side), cell_capacity(box / int(math.floor(box / max(cell_side, sigma))), sigma),
+    # The call works on the discs sorted by cell (row-major), so that the discs of neighbouring
+    # cells are neighbours in memory (the 3 x 3 cells of a prediction: three runs of rows instead of
+    # ~9 scattered cache lines). Kicks pick discs by label (inv: label -> sorted index), so the
+    # trajectory does not depend on the order; the collision log reports labels.
+    M = int(math.floor(box / max(cell_side, sigma)))
+    ell = box / M
+    g = np.clip(np.floor(pos / ell).astype(np.int64), 0, M - 1)
+    order = np.argsort(g[:, 0] * M + g[:, 1], kind="stable")
+    inv = np.empty(N, np.int32)
+    inv[order] = np.arange(N, dtype=np.int32)
+    ps, vs, ws, ags = (np.ascontiguousarray(x[order]) for x in (pos, vel, w, age))
+    n0 = int(counts[0])
+    counter, nk = _advance(ps, vs, ws, ags, inv, np.ascontiguousarray(targets, np.float64), float(box), float(sigma),
+                           float(cell_side),
                            float(mass), float(q), float(r_n), float(rtm), float(mu), float(tc), float(xi0),
                            float(kick_rate), int(kick_mode), float(kick_dt), np.uint64(base), np.uint64(counter),
                            float(next_kick), int(local_cells), counts, stats, out["T_tr"], out["T_rot"],
                            out["T_tr_local"], out["collisions"], log, profile, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
+    pos[order], vel[order], w[order], age[order] = ps, vs, ws, ags
+    n_log = min(int(counts[0]) - n0, len(log))
+    log[:n_log, 0:2] = order[log[:n_log, 0:2].astype(np.int64)]
     return out, int(counter), float(nk)
