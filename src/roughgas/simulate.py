@@ -364,10 +364,11 @@ def contact_laws(scenes, plan: Plan):
     laws = [
         ContactLaw.from_restitution(
             s.collision.normal_restitution, s.collision.max_tangential_restitution, s.collision.friction,
-            plan.contact_time, p.mass, p.inertia_factor,
+            plan.contact_time, p.mass, p.inertia_factor, s.collision.tangential_model,
         )
         for s in scenes
     ]
+    # both tangential laws exert no force here (k_t = 0; lambda = 0 at r_t^m = -1)
     law_eq = ContactLaw.from_restitution(1.0, -1.0, math.inf, plan.contact_time, p.mass, p.inertia_factor)
     return laws, law_eq
 
@@ -399,18 +400,19 @@ def _pad_pairs(state: ig.State, capacity: int) -> ig.State:
         (pad(state.pairs.i, n - 1), pad(state.pairs.j, n - 1), pad(state.pairs.key, n * n)),
     )
     return eqx.tree_at(
-        lambda z: (z.pairs, z.xi, z.overlap, z.trial),
+        lambda z: (z.pairs, z.xi, z.overlap, z.trial, z.budget),
         state,
-        (pairs, pad(state.xi, 0.0), pad(state.overlap, 0.0), pad(state.trial, 0.0)),
+        (pairs, pad(state.xi, 0.0), pad(state.overlap, 0.0), pad(state.trial, 0.0), pad(state.budget, 0.0)),
     )
 
 
 def _switch_on(state: ig.State) -> ig.State:
-    """t = 0: reset step and collision counters and the tangential springs (k_t was 0)."""
+    """t = 0: reset step and collision counters and the tangential history (it was 0: r_t^m = -1)."""
     return eqx.tree_at(
-        lambda z: (z.step, z.collisions, z.xi),
+        lambda z: (z.step, z.collisions, z.xi, z.budget),
         state,
-        (jnp.zeros_like(state.step), jnp.zeros_like(state.collisions), jnp.zeros_like(state.xi)),
+        (jnp.zeros_like(state.step), jnp.zeros_like(state.collisions), jnp.zeros_like(state.xi),
+         jnp.zeros_like(state.budget)),
     )
 
 
