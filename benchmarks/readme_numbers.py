@@ -211,6 +211,25 @@ def contact_grid(run: str, key: str) -> float:
     return load_json("benchmarks/contact/rt_grid.json")["runs"][run][key]
 
 
+def ed_speed(variant: str, stat: str = "median") -> float:
+    """Collisions per CPU second of a kernel variant in benchmarks/ed/profile.json (median, or min / max over runs)."""
+    d = load_json("benchmarks/ed/profile.json")
+    if stat == "median":
+        return d["median_collisions_per_cpu_s"][variant]
+    return {"min": min, "max": max}[stat](r["collisions_per_cpu_s"] for r in d["runs"][variant])
+
+
+def ed_split(kernel: str = "after") -> tuple:
+    """Shares of the profiled cycles (benchmarks/ed/profile.json): collisions, kicks, cell crossings, stale
+    events without their heap updates (2, 2, 1, 1 each), then all heap updates, then the samples."""
+    p = load_json("benchmarks/ed/profile.json")["profiled_runs"][kernel]["profile"]
+    kinds = {"collisions": 2, "kicks": 2, "cell_crossings": 1, "stale_events": 1}
+    total = sum(p[k]["cycles"] for k in (*kinds, "samples"))
+    per_update = p["heap_updates"]["cycles"] / p["heap_updates"]["events"]
+    own = [(p[k]["cycles"] - n * per_update * p[k]["events"]) / total for k, n in kinds.items()]
+    return (*own, p["heap_updates"]["cycles"] / total, p["samples"]["cycles"] / total)
+
+
 def contact_max_deviation() -> float:
     data = load_csv("benchmarks/contact/rt_vs_angle.csv")
     return max(abs(float(r["rt_soft_20"]) - float(r["rt_hard_sphere"])) for r in data)
@@ -339,6 +358,12 @@ NUMBERS = [
                                       "0.2% lower) and {} +- {}% at phi = 0.05",
            lambda: (1 - ed_enskog(0.34)["ratio"], ed_enskog(0.34)["count_error"],
                     ed_enskog(0.05)["ratio"] - 1, ed_enskog(0.05)["count_error"]), pct(2)),
+    Number("Event-driven hard discs", "{} collisions per CPU second (median; {}-{}), {}x the kernel before its 4-ary "
+                                      "heap in the same process; time split collisions {}%, kicks {}%, cell crossings {}%, "
+                                      "stale events {}%, heap {}%, samples {}%; {} with ed_kicks = 0.25",
+           lambda: (ed_speed("after"), ed_speed("after", "min"), ed_speed("after", "max"),
+                    ed_speed("after") / ed_speed("before"), *ed_split(), ed_speed("after, ed_kicks 0.25")),
+           (sci(2), sci(2), sci(2), ".2f", pct(0), pct(0), pct(0), pct(0), pct(0), pct(0), sci(2))),
     # the soft contact against the rule (benchmarks/contact/rt_vs_angle.csv)
     Number("Benchmarks", "largest deviation {} at the Coulomb kink", contact_max_deviation, ".2f"),
 ]
