@@ -11,7 +11,8 @@ Events. Each disc i has exactly one pending event, the earliest of
     overlapping, approaching pair (r^2 < sigma^2 from round-off) gets t = 0: it collides now);
   * the crossing of a wall of its cell (cells of side l = L / M >= sigma, M = floor(L / sigma),
     so a disc can only meet discs of its 3 x 3 neighbourhood before one of them changes cell).
-The pending events sit in an indexed binary min-heap over the discs (O(log N) per update).
+The pending events sit in an indexed 4-ary min-heap over the discs, keys stored in the heap
+(O(log N) per update).
 Positions are lazy: disc i stores r_i at its own time t_i; r_i(t) = r_i + v_i (t - t_i).
 Every collision and kick bumps the disc's event counter; a predicted collision records the
 partner's counter and is discarded as stale (and its disc re-predicted) when that changed.
@@ -36,9 +37,10 @@ re-predicts only its two discs. ``kick_mode`` 1 (the fixed-interval reference, O
 every disc is kicked every ``kick_dt`` by xi0 sqrt(kick_dt) (z_i - mean z) and the whole
 calendar is predicted again.
 
-A call starts from positions at one common time (t = 0 of the call) and rebuilds cells, counters
-and the calendar from them, and ends with every disc moved to the last target time; so a run
-cut into calls (checkpoint / resume) executes the same operations as one cut the same way.
+A call starts from positions at one common time (t = 0 of the call), sorts the discs by cell
+(memory locality; kicks and the log use the discs' labels, so the order changes no trajectory),
+rebuilds cells, counters and the calendar from them, and ends with every disc moved to the last
+target time; so a run cut into calls (checkpoint / resume) executes the same operations as one cut the same way.
 
 Random numbers: the SplitMix64 stream of ``roughgas._rng`` (word k = mix(base + k golden));
 normals by the ziggurat of ``roughgas.dsmc_sequential``; the counter advances by every word
@@ -50,12 +52,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from ._rng import _GOLDEN, _M1, _M2
 from .dsmc_sequential import _ZIG_F, _ZIG_K, _ZIG_R, _ZIG_W, _normal
 
-__all__ = ["advance", "observe", "min_distance", "compiled_signatures", "COUNT_NAMES", "OVERLAP_TOL", "LOG_COLUMNS"]
+__all__ = ["advance", "observe", "min_distance", "compiled_signatures", "COUNT_NAMES", "PROFILE_NAMES", "OVERLAP_TOL",
+           "LOG_COLUMNS"]
 
 #: overlap / sigma beyond which a collision counts as an overlap correction
 OVERLAP_TOL = 1e-9
@@ -68,6 +73,12 @@ CELL_SIDE = 1.0
 COUNT_NAMES = ("collisions", "cell_crossings", "kicks", "stale_events", "guarded_collisions",
                "overlap_corrections", "predictions", "full_rebuilds")
 _C_COLL, _C_CROSS, _C_KICK, _C_STALE, _C_GUARD, _C_CORR, _C_PRED, _C_REBUILD = range(8)
+
+#: rows of the optional profile (``advance(profile=...)``, int64 (len, 2): cycles, events): the
+#: time of each event type from its pop to its last heap update (predictions included), the
+#: heap updates alone (a part of the four before), and the samples at the targets
+PROFILE_NAMES = ("collisions", "kicks", "cell_crossings", "stale_events", "heap_updates", "samples")
+_P_COLL, _P_KICK, _P_CROSS, _P_STALE, _P_HEAP, _P_SAMPLE = range(6)
 
 #: columns of the optional collision log: i, j, n_x, n_y, v_i (2), v_j (2), w_i, w_j before,
 #: v_i (2), v_j (2), w_i, w_j after, r_n used
@@ -90,62 +101,88 @@ def _uniform(z):
     return (np.float64(z >> np.uint64(11)) + 0.5) * _INV53
 
 
+@intrinsic
+def _cycles(typingctx):
+    """The CPU's time-stamp counter (LLVM readcyclecounter) [cycles]: the profile's clock (~20 cycles a read)."""
+    def codegen(context, builder, signature, args):
+        fn = builder.module.declare_intrinsic("llvm.readcyclecounter", fnty=ir.FunctionType(ir.IntType(64), []))
+        return builder.call(fn, [])
+    return types.int64(), codegen
+
+
 # ------------------------------------------------------------------------------ indexed heap
 
 
+# A 4-ary min-heap over the discs, each node holding its key beside the disc's index (hkey[p] =
+# key[heap[p]]): a sift compares keys in the heap's own array (the four children share one cache
+# line) instead of reading key[] at random, and is ~log4 N = 6.7 levels deep at N = 11025
+# instead of 13. hpos[i] is disc i's node.
+
+
 @njit(inline="always")
-def _sift_up(heap, hpos, key, p):
-    i = heap[p]
-    ki = key[i]
+def _sift_up(heap, hkey, hpos, p, i, ki):
+    """Place disc i with key ki at node p or above it."""
     while p > 0:
-        parent = (p - 1) >> 1
-        j = heap[parent]
-        if key[j] <= ki:
+        parent = (p - 1) >> 2
+        if hkey[parent] <= ki:
             break
+        j = heap[parent]
         heap[p] = j
+        hkey[p] = hkey[parent]
         hpos[j] = p
         p = parent
     heap[p] = i
+    hkey[p] = ki
     hpos[i] = p
 
 
 @njit(inline="always")
-def _sift_down(heap, hpos, key, p):
+def _sift_down(heap, hkey, hpos, p, i, ki):
+    """Place disc i with key ki at node p or below it."""
     n = heap.shape[0]
-    i = heap[p]
-    ki = key[i]
     while True:
-        c = 2 * p + 1
+        c = 4 * p + 1
         if c >= n:
             break
-        if c + 1 < n and key[heap[c + 1]] < key[heap[c]]:
-            c += 1
-        j = heap[c]
-        if key[j] >= ki:
+        e = min(c + 4, n)
+        best = c
+        kb = hkey[c]
+        for d in range(c + 1, e):
+            if hkey[d] < kb:
+                kb = hkey[d]
+                best = d
+        if kb >= ki:
             break
+        j = heap[best]
         heap[p] = j
+        hkey[p] = kb
         hpos[j] = p
-        p = c
+        p = best
     heap[p] = i
+    hkey[p] = ki
     hpos[i] = p
 
 
 @njit(inline="always")
-def _heap_update(heap, hpos, key, i):
+def _heap_update(heap, hkey, hpos, key, i):
     """Restore the heap after key[i] changed (either direction)."""
     p = hpos[i]
-    _sift_up(heap, hpos, key, p)
-    _sift_down(heap, hpos, key, hpos[i])
+    ki = key[i]
+    if p > 0 and ki < hkey[(p - 1) >> 2]:
+        _sift_up(heap, hkey, hpos, p, i, ki)
+    else:
+        _sift_down(heap, hkey, hpos, p, i, ki)
 
 
 @njit(inline="always")
-def _heapify(heap, hpos, key):
+def _heapify(heap, hkey, hpos, key):
     n = heap.shape[0]
     for i in range(n):
         heap[i] = i
+        hkey[i] = key[i]
         hpos[i] = i
-    for p in range(n // 2 - 1, -1, -1):
-        _sift_down(heap, hpos, key, p)
+    for p in range((n - 2) // 4, -1, -1):
+        _sift_down(heap, hkey, hpos, p, heap[p], hkey[p])
 
 
 @njit(**_JIT)
@@ -478,14 +515,15 @@ def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, o
 
 
 @njit(**_JIT)
-def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
-             base, counter, next_kick, lc, counts, stats, out_tr, out_rot, out_loc, out_coll, log,
+def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, cell_side, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
+             base, counter, next_kick, lc, counts, stats, out_tr, out_rot, out_loc, out_coll, log, prof,
              zk, zw, zf, zr):
     """Advance one system through the target times ``targets`` (increasing, from t = 0 of the call).
 
     In place: pos (N, 2) in [0, L) at t = 0 -> at targets[-1]; vel, w; age (N,) time since each
     disc's last collision (TC model; updated). counts (int64, COUNT_NAMES) and stats[0] (largest
-    overlap / sigma) accumulate. Returns (counter, time from targets[-1] to the next kick).
+    overlap / sigma) accumulate; prof (int64 (len(PROFILE_NAMES), 2), or (0, 2): off) accumulates
+    cycles and events per event type. Returns (counter, time from targets[-1] to the next kick).
     """
     N = pos_io.shape[0]
     M = int(math.floor(box / max(cell_side, sigma)))
@@ -522,6 +560,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
     col_partner = np.full(N, -1, np.int32)
     col_pcount = np.zeros(N, np.int32)
     heap = np.empty(N, np.int32)
+    hkey = np.empty(N)
     hpos = np.empty(N, np.int32)
     cnt = np.empty(lc * lc)
     us = np.empty((lc * lc, 2))
@@ -534,18 +573,24 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
         _cell_insert(head, nxt, prv, gx * M + gy, p)
     _predict_all(0.0, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
     counts[_C_PRED] += N
-    _heapify(heap, hpos, ev_time)
+    _heapify(heap, hkey, hpos, ev_time)
     kicks_on = xi0 > 0.0 and (kick_rate > 0.0 or kick_mode == 1)
     if not kicks_on:
         next_kick = math.inf
     n_log = 0
     cap_log = log.shape[0]
+    on = prof.shape[0] > 0
+    c0 = np.int64(0)
+    c1 = np.int64(0)
+    ptype = 0
     t = 0.0
     for k in range(targets.shape[0]):
         t_target = targets[k]
         while True:
+            if on:
+                c0 = _cycles()
             i = heap[0]
-            te = ev_time[i]
+            te = hkey[0]
             p1 = -1
             p2 = -1
             f1 = 1
@@ -558,6 +603,8 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                     kj = np.int64(((z1 & np.uint64(0xFFFFFFFF)) * np.uint64(N - 1)) >> np.uint64(32))
                     if kj >= ki:
                         kj += 1
+                    ki = np.int64(inv[ki])  # the discs' labels -> the call's cell-sorted order
+                    kj = np.int64(inv[kj])
                     zx, zy, counter = _normal_pair(base, counter, zk, zw, zf, zr)
                     s = xi0 * math.sqrt(0.5 * (N - 1) / kick_rate)
                     _move(ki, t, pos, vel, tl)
@@ -574,11 +621,13 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                     counter += np.uint64(1)
                     next_kick = t - math.log(u) / kick_rate
                     counts[_C_KICK] += 1
+                    ptype = _P_KICK
                 else:
                     amp = xi0 * math.sqrt(kick_dt)
                     mx = 0.0
                     my = 0.0
-                    for p in range(N):
+                    for lab in range(N):
+                        p = inv[lab]
                         _move(p, t, pos, vel, tl)
                         zx, zy, counter = _normal_pair(base, counter, zk, zw, zf, zr)
                         zbuf[p, 0] = zx
@@ -592,11 +641,12 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                         vel[p, 1] += amp * (zbuf[p, 1] - my)
                         count[p] += 1
                     _predict_all(t, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
-                    _heapify(heap, hpos, ev_time)
+                    _heapify(heap, hkey, hpos, ev_time)
                     counts[_C_PRED] += N
                     counts[_C_REBUILD] += 1
                     counts[_C_KICK] += N
                     next_kick = t + kick_dt
+                    ptype = _P_KICK
             elif te >= t_target:
                 break
             elif ev_kind[i] == 0:
@@ -606,6 +656,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                     counts[_C_STALE] += 1
                     _move(i, t, pos, vel, tl)
                     p1 = i
+                    ptype = _P_STALE
                 else:
                     _collision(i, j, t, pos, vel, w, tl, tlast, count, counts, stats, log, n_log, box, sigma, r_n, rtm,
                                mu, tc, q, a, m)
@@ -613,6 +664,7 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                         n_log += 1
                     p1 = i
                     p2 = j
+                    ptype = _P_COLL
             else:
                 t = te
                 kind = ev_kind[i]
@@ -643,15 +695,29 @@ def _advance(pos_io, vel_io, w, age, targets, box, sigma, cell_side, m, q, r_n, 
                 counts[_C_CROSS] += 1
                 p1 = i
                 f1 = -kind
+                ptype = _P_CROSS
             # the discs whose trajectories (or cells) changed predict their next events
             for r in range(2):
                 d = p1 if r == 0 else p2
                 if d >= 0:
                     _predict(d, t, f1 if r == 0 else 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
-                    _heap_update(heap, hpos, ev_time, d)
+                    if on:
+                        c1 = _cycles()
+                    _heap_update(heap, hkey, hpos, ev_time, d)
                     counts[_C_PRED] += 1
+                    if on:
+                        prof[_P_HEAP, 0] += _cycles() - c1
+                        prof[_P_HEAP, 1] += 1
+            if on:
+                prof[ptype, 0] += _cycles() - c0
+                prof[ptype, 1] += 1
+        if on:
+            c0 = _cycles()
         t = t_target
         _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, out_loc, k)
+        if on:
+            prof[_P_SAMPLE, 0] += _cycles() - c0
+            prof[_P_SAMPLE, 1] += 1
         out_coll[k] = counts[_C_COLL]
     # end of the call: every disc at t, inside the box
     for p in range(N):
@@ -740,7 +806,7 @@ def compiled_signatures() -> int:
 
 
 def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode=0,
-            kick_dt=0.0, base, counter, next_kick, local_cells, counts, stats, log=None, cell_side=None):
+            kick_dt=0.0, base, counter, next_kick, local_cells, counts, stats, log=None, cell_side=None, profile=None):
     """Advance one system through ``targets`` [time, from 0 at the call's start] (NumPy, in place).
 
     Args: pos (N, 2) in [0, box), vel (N, 2), w (N,), age (N,) [float64, C-contiguous, updated in
@@ -749,22 +815,42 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     per time] (kick_mode 0) or kick_dt (kick_mode 1: every disc every kick_dt); base, counter:
     the random stream; next_kick: time from t = 0 to the first kick; local_cells: grid of the
     local temperature; counts (int64, ``COUNT_NAMES``) and stats (float64, [max overlap / sigma])
-    accumulate; log: optional (cap, LOG_COLUMNS) array filled with the first cap collisions.
+    accumulate; log: optional (cap, LOG_COLUMNS) array filled with the first cap collisions;
+    profile: optional int64 (len(PROFILE_NAMES), 2) array accumulating [cycles, events] per event
+    type (the kernel reads the time-stamp counter around each event only when it is given).
 
     Returns (samples, counter, next_kick) with samples a dict of (K,) arrays T_tr, T_rot,
     T_tr_local [energy] and collisions (cumulative ``counts[0]``) at the targets.
     """
+    N = pos.shape[0]
     K = len(targets)
     out = {"T_tr": np.empty(K), "T_rot": np.empty(K), "T_tr_local": np.empty(K), "collisions": np.empty(K, np.int64)}
     if log is None:
         log = np.zeros((0, LOG_COLUMNS))
+    if profile is None:
+        profile = np.zeros((0, 2), np.int64)
     cell_side = cell_size(pos.shape[0], box, sigma) if cell_side is None else cell_side
     if int(math.floor(box / max(cell_side, sigma))) < 3:
         raise ValueError(f"box = {box:g} holds fewer than 3 cells of side {max(cell_side, sigma):g}")
-    counter, nk = _advance(pos, vel, w, age, np.ascontiguousarray(targets, np.float64), float(box), float(sigma),
+    # The call works on the discs sorted by cell (row-major), so that the discs of neighbouring
+    # cells are neighbours in memory (the 3 x 3 cells of a prediction: three runs of rows instead of
+    # ~9 scattered cache lines). Kicks pick discs by label (inv: label -> sorted index), so the
+    # trajectory does not depend on the order; the collision log reports labels.
+    M = int(math.floor(box / max(cell_side, sigma)))
+    ell = box / M
+    g = np.clip(np.floor(pos / ell).astype(np.int64), 0, M - 1)
+    order = np.argsort(g[:, 0] * M + g[:, 1], kind="stable")
+    inv = np.empty(N, np.int32)
+    inv[order] = np.arange(N, dtype=np.int32)
+    ps, vs, ws, ags = (np.ascontiguousarray(x[order]) for x in (pos, vel, w, age))
+    n0 = int(counts[0])
+    counter, nk = _advance(ps, vs, ws, ags, inv, np.ascontiguousarray(targets, np.float64), float(box), float(sigma),
                            float(cell_side),
                            float(mass), float(q), float(r_n), float(rtm), float(mu), float(tc), float(xi0),
                            float(kick_rate), int(kick_mode), float(kick_dt), np.uint64(base), np.uint64(counter),
                            float(next_kick), int(local_cells), counts, stats, out["T_tr"], out["T_rot"],
-                           out["T_tr_local"], out["collisions"], log, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
+                           out["T_tr_local"], out["collisions"], log, profile, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
+    pos[order], vel[order], w[order], age[order] = ps, vs, ws, ags
+    n_log = min(int(counts[0]) - n0, len(log))
+    log[:n_log, 0:2] = order[log[:n_log, 0:2].astype(np.int64)]
     return out, int(counter), float(nk)
