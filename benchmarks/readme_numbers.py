@@ -206,6 +206,11 @@ def contact_averages() -> tuple[float, float]:
             md_cell(path, "<r_t>", ("", "hard-sphere rule (fine quadrature)"), table=0))
 
 
+def dense_vs_ed(engine: str) -> dict:
+    """A soft row of benchmarks/contact/dense_vs_ed.json (phi = 0.34 steady state against ED)."""
+    return next(r for r in load_json("benchmarks/contact/dense_vs_ed.json")["rows"] if r["engine"] == engine)
+
+
 def contact_grid(run: str, key: str) -> float:
     """A number of benchmarks/contact/rt_grid.json (binary collisions of both tangential laws)."""
     return load_json("benchmarks/contact/rt_grid.json")["runs"][run][key]
@@ -342,6 +347,16 @@ NUMBERS = [
            lambda: (contact_grid("impulse_ratio default", "max_error_up_to_80deg"),
                     contact_grid("impulse_ratio default", "max_error_up_to_30deg"),
                     contact_grid("impulse_ratio default", "max_error")), ".2g"),
+    Number("Soft-sphere simulator", "R = {} +- {} against the event-driven engine's {} +- {} ({} +- {}%;",
+           lambda: (dense_vs_ed("soft impulse_ratio")["R"], dense_vs_ed("soft impulse_ratio")["R_err"],
+                    load_json("benchmarks/contact/dense_vs_ed.json")["ed_combined"]["R"],
+                    load_json("benchmarks/contact/dense_vs_ed.json")["ed_combined"]["R_err"],
+                    100 * dense_vs_ed("soft impulse_ratio")["R_dev"], 100 * dense_vs_ed("soft impulse_ratio")["R_dev_err"]),
+           (".3f", ".3f", ".3f", ".3f", "+.1f", ".1f")),
+    Number("Soft-sphere simulator", "`cundall_strack` {}, {}%), T_tr {} +- {}% above ED",
+           lambda: (dense_vs_ed("soft cundall_strack")["R"], 100 * dense_vs_ed("soft cundall_strack")["R_dev"],
+                    100 * dense_vs_ed("soft impulse_ratio")["T_tr_dev"], 100 * dense_vs_ed("soft impulse_ratio")["T_tr_dev_err"]),
+           (".3f", "+.1f", "+.1f", ".1f")),
     Number("Soft-sphere simulator", "within {} everywhere at t_n / 4; the old `cundall_strack` law is off by up to {} on",
            lambda: (contact_grid("impulse_ratio t_n/4", "max_error"), contact_grid("cundall_strack default", "max_error")),
            (".3f", ".2f")),
