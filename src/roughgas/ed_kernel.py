@@ -56,8 +56,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-from ._rng import _GOLDEN, _M1, _M2
-from .dsmc_sequential import _ZIG_F, _ZIG_K, _ZIG_R, _ZIG_W, _normal
+from .dsmc_sequential import _ZIG_F, _ZIG_K, _ZIG_R, _ZIG_W, _normal, _uniform, _word
 
 __all__ = ["advance", "observe", "min_distance", "compiled_signatures", "COUNT_NAMES", "PROFILE_NAMES", "OVERLAP_TOL",
            "LOG_COLUMNS"]
@@ -85,20 +84,6 @@ _P_COLL, _P_KICK, _P_CROSS, _P_STALE, _P_HEAP, _P_SAMPLE = range(6)
 LOG_COLUMNS = 19
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
-_INV53 = 2.0**-53
-
-
-@njit(inline="always")
-def _word(base, counter):
-    z = base + counter * _GOLDEN
-    z = (z ^ (z >> np.uint64(30))) * _M1
-    z = (z ^ (z >> np.uint64(27))) * _M2
-    return z ^ (z >> np.uint64(31))
-
-
-@njit(inline="always")
-def _uniform(z):
-    return (np.float64(z >> np.uint64(11)) + 0.5) * _INV53
 
 
 @intrinsic
@@ -222,6 +207,16 @@ def _cell_remove(head, nxt, prv, c, i):
 
 
 @njit(inline="always")
+def _nearest_image(d, box, half):
+    """The periodic image of a coordinate difference d within [-box/2, box/2] (|d| < 1.5 box)."""
+    if d > half:
+        return d - box
+    if d < -half:
+        return d + box
+    return d
+
+
+@njit(inline="always")
 def _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner):
     """The earliest collision of disc i (at time t) with the discs of cell (gx, gy) (wrapped)
     if earlier than ``best`` (time from t): returns (best, partner)."""
@@ -243,14 +238,8 @@ def _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner):
         dtj = t - tl[j]
         dx = xi - (pos[j, 0] + vel[j, 0] * dtj)
         dy = yi - (pos[j, 1] + vel[j, 1] * dtj)
-        if dx > half:
-            dx -= box
-        elif dx < -half:
-            dx += box
-        if dy > half:
-            dy -= box
-        elif dy < -half:
-            dy += box
+        dx = _nearest_image(dx, box, half)
+        dy = _nearest_image(dy, box, half)
         dvx = vxi - vel[j, 0]
         dvy = vyi - vel[j, 1]
         b = dx * dvx + dy * dvy
@@ -403,14 +392,8 @@ def _collision(i, j, t, pos, vel, w, tl, tlast, count, counts, stats, log, n_log
     half = 0.5 * box
     dx = pos[j, 0] - pos[i, 0]
     dy = pos[j, 1] - pos[i, 1]
-    if dx > half:
-        dx -= box
-    elif dx < -half:
-        dx += box
-    if dy > half:
-        dy -= box
-    elif dy < -half:
-        dy += box
+    dx = _nearest_image(dx, box, half)
+    dy = _nearest_image(dy, box, half)
     dist = math.sqrt(dx * dx + dy * dy)
     overlap = 1.0 - dist / sigma
     if overlap > stats[0]:
@@ -779,14 +762,8 @@ def min_distance(pos, box):
                     if j > i:
                         dx = pos[i, 0] - pos[j, 0]
                         dy = pos[i, 1] - pos[j, 1]
-                        if dx > half:
-                            dx -= box
-                        elif dx < -half:
-                            dx += box
-                        if dy > half:
-                            dy -= box
-                        elif dy < -half:
-                            dy += box
+                        dx = _nearest_image(dx, box, half)
+                        dy = _nearest_image(dy, box, half)
                         d = math.sqrt(dx * dx + dy * dy)
                         if d < best:
                             best = d
