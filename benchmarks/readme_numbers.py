@@ -206,6 +206,11 @@ def contact_averages() -> tuple[float, float]:
             md_cell(path, "<r_t>", ("", "hard-sphere rule (fine quadrature)"), table=0))
 
 
+def dilute_vs_dsmc(engine: str) -> dict:
+    """A soft row of benchmarks/contact/dilute_vs_dsmc.json (phi = 0.05 steady state against DSMC)."""
+    return next(r for r in load_json("benchmarks/contact/dilute_vs_dsmc.json")["rows"] if r["engine"] == engine)
+
+
 def dense_vs_ed(engine: str) -> dict:
     """A soft row of benchmarks/contact/dense_vs_ed.json (phi = 0.34 steady state against ED)."""
     return next(r for r in load_json("benchmarks/contact/dense_vs_ed.json")["rows"] if r["engine"] == engine)
@@ -353,6 +358,11 @@ NUMBERS = [
                     load_json("benchmarks/contact/dense_vs_ed.json")["ed_combined"]["R_err"],
                     100 * dense_vs_ed("soft impulse_ratio")["R_dev"], 100 * dense_vs_ed("soft impulse_ratio")["R_dev_err"]),
            (".3f", ".3f", ".3f", ".3f", "+.1f", ".1f")),
+    Number("Soft-sphere simulator", "`impulse_ratio` T_tr {} +- {}%, R {} +- {}% from DSMC; `cundall_strack` T_tr {}%, R {}%.",
+           lambda: (100 * dilute_vs_dsmc("soft impulse_ratio")["T_tr_dev"], 100 * dilute_vs_dsmc("soft impulse_ratio")["T_tr_dev_err"],
+                    100 * dilute_vs_dsmc("soft impulse_ratio")["R_dev"], 100 * dilute_vs_dsmc("soft impulse_ratio")["R_dev_err"],
+                    100 * dilute_vs_dsmc("soft cundall_strack")["T_tr_dev"], 100 * dilute_vs_dsmc("soft cundall_strack")["R_dev"]),
+           ("+.1f", ".1f", "+.1f", ".1f", "+.1f", "+.1f")),
     Number("Soft-sphere simulator", "`cundall_strack` {}, {}%), T_tr {} +- {}% above ED",
            lambda: (dense_vs_ed("soft cundall_strack")["R"], 100 * dense_vs_ed("soft cundall_strack")["R_dev"],
                     100 * dense_vs_ed("soft impulse_ratio")["T_tr_dev"], 100 * dense_vs_ed("soft impulse_ratio")["T_tr_dev_err"]),

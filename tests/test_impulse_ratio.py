@@ -304,16 +304,15 @@ def test_three_disc_contact_injects_no_energy():
     assert np.all(np.isfinite(np.asarray(s.spin)))
 
 
-@pytest.mark.parametrize("mu", [0.5, pytest.param(math.inf, marks=pytest.mark.xfail(
-    strict=True, reason="known limitation: contacts present at the start (no approach) get lambda ~ 100 at "
-    "mu = inf, and four such contacts per disc kick each other's slips (cross terms the budget does not "
-    "count): measured E* +12% of E in the first 10 steps, though it then falls to 0.7%"))])
+@pytest.mark.parametrize("mu", [0.5, math.inf])
 def test_enduring_contacts_inject_no_energy(mu):
     """A compressed square lattice (16 discs, spacing 0.99 d: every disc in 4 lasting contacts)
     with random velocities and spins, r_n = 0.9, r_t^m = 0.9: contacts last the whole
     run (the lattice relaxes as it loses energy) and their slips are changed by the neighbours'.
     E* falls overall (measured to 0.2% at mu = 0.5; Cundall-Strack 46%) and never rises between samples beyond
-    the one-kick offset (1e-2 of the initial E)."""
+    the one-kick offset (1e-2 of the initial E). At mu = inf this failed (E* +12% in 10 steps) before
+    contacts found deeper than one step of approach got the g_n0 floor w0 x overlap (contact.py):
+    their lambda came from the lattice's small g_n (~100)."""
     n, box = 16, 4 * 0.99
     rng = np.random.default_rng(2)
     run = _gas_runner(n, box)

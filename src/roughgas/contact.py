@@ -395,7 +395,7 @@ def _apse_time(law: ContactLaw):
 
 
 def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, lam_prev, h_prev,
-                   dt):
+                   dt, overlap):
     """F_t, lambda and H of the impulse_ratio law for one step (module docstring).
 
     lambda and H are set at first touch from the half-step (pre-contact) velocities, resolved
@@ -425,7 +425,13 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     g_n_a = jnp.sum(g_half * n_a, axis=-1)
     g_ct_a = jnp.sum(g_half * t_a, axis=-1) + radius * w_sum_half
     approach = new & (g_n_a > 0)
-    g_n0 = jnp.where(approach, g_n_a, 1.0)
+    # A contact found already deeper than one step of approach (overlap > g_n dt: present at the
+    # start, or after a skipped detection) was not a binary first touch: its g_n says nothing about
+    # the impact. Floor g_n0 at w0 x overlap, the approach speed of a binary collision that reaches
+    # this overlap (delta_max ~ g_n0 / w0), so lambda is one such a collision could produce. A
+    # genuine first touch has overlap <= g_n dt << g_n / w0 (dt ~ t_n / 20) and is unchanged.
+    w0 = jnp.sqrt(law.normal_stiffness / (0.5 * law.mass))
+    g_n0 = jnp.where(approach, jnp.maximum(g_n_a, w0 * overlap), 1.0)
     r_t = tangential_restitution(rule, g_n0, g_ct_a)
     eta = tangential_coupling(r_t, q)
     lam0 = -2.0 * eta * g_ct_a / ((1.0 + r_n) * g_n0)
@@ -520,7 +526,7 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
     u_e = jnp.clip(trial_prev / jnp.where(ended, trial_prev - trial, 1.0), 0.0, 1.0)
     f_t = f_t + jnp.where(ended, (u_e - 0.5) * (-k_t * xi_prev), 0.0)
     f_t_ir, lam, h = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, xi_prev,
-                                    budget_prev, dt)
+                                    budget_prev, dt, overlap)
     ratio = law.tangential_model == _IMPULSE_RATIO
     f_t = jnp.where(ratio, f_t_ir, f_t)
     xi = jnp.where(ratio, lam, xi)
