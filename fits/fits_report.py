@@ -1,5 +1,7 @@
-"""The fit stage of fits/make_fits.py: fit every run in fits/runs/, write results.json, figures
-and README.md. Run through `python fits/make_fits.py --stage fit`.
+"""The fit stage of fits/make_fits.py: fit the runs of the given engines in fits/runs/ (the other
+engines' rows of results.json are kept), write results.json, the paper's three figures
+(fits/paper_figures.py: fig1.png, fig2.png, fig3.png, every engine in the same panels beside the
+MF closures) and README.md. Run through `python fits/make_fits.py --stage fit`.
 
 Per run (engine soft, dsmc or ed, one packaged paper scene each):
   * MF discrepancy at the true parameters: the MF curve (paper closure, meanfield.solve, driving
@@ -74,17 +76,20 @@ def _num(x):
 
 
 def analyse_engine(engine_dir, log):
+    from paper_figures import contact_law
     from roughgas import fit as F
+    from roughgas.output import read_run
 
     rows = []
     dirs = sorted([d for d in engine_dir.iterdir() if (d / "temperatures.csv").is_file()], key=lambda d: _order(d.name))
-    curves = {}
     for d in dirs:
         run, scene = F.load_run(d)
         c = scene.collision
         row = dict(scene=d.name, N=scene.particles.N, rn=c.normal_restitution, rtm=c.max_tangential_restitution,
                    mu=c.friction, rt_true=_rt_avg(c.normal_restitution, c.max_tangential_restitution, c.friction))
-        disc, mf_true = _discrepancy(run, scene)
+        if engine_dir.name == "soft":
+            row["law"] = contact_law(read_run(d)[2])
+        disc, _ = _discrepancy(run, scene)
         row.update(disc)
         a = F.fit(run, "rtm", "paper")
         row.update(fitA_rtm=a.estimates["rtm"], fitA_se=a.standard_errors["rtm"], fitA_chi2_dof=a.chi2_per_dof,
@@ -101,8 +106,6 @@ def analyse_engine(engine_dir, log):
             row.update(fitC_rtm=cf.estimates["rtm"], fitC_mu=cf.estimates["mu"], fitC_se=cf.standard_errors,
                        fitC_verdict=cf.identifiability["summary"], fitC_identifiable=cf.identifiability["identifiable"],
                        fitC_chi2_dof=cf.chi2_per_dof, fitC_at_bounds=cf.at_bounds, fitC_rms=cf.rms_log_residual[0])
-        curves[d.name] = dict(data=(run.t, run.T_tr, run.T_rot), mf_true=mf_true, fitA=a.curves()[0],
-                              ss=F.steady_states(a)[0], scene=scene)
         rows.append(row)
         log(f"  {d.name}: fit A rtm = {a.estimates['rtm']:.4f} +- {a.standard_errors['rtm']:.4f} (true {row['rtm']:g}); "
             f"<r_t> fit B {b.r_t_eff[0]:.4f} +- {b.r_t_eff_se[0]:.4f} (true {row['rt_true']:.4f}); "
@@ -117,46 +120,7 @@ def analyse_engine(engine_dir, log):
                      chi2_dof=j.chi2_per_dof, iterations=j.iterations, r_t_eff=j.r_t_eff, r_t_eff_se=j.r_t_eff_se)
         log(f"  joint Fig. 3c-d: rtm = {j.estimates['rtm']:.4f} +- {j.standard_errors['rtm']:.4f}, "
             f"mu = {j.estimates['mu']:.4g} +- {j.standard_errors['mu']:.4g}; {j.identifiability['summary']}")
-    return rows, joint, curves
-
-
-def _figure(curves, names, path, title):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from roughgas.io import save_figure_atomic
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for i, name in enumerate(names):
-        cv = curves[name]
-        ss = cv["ss"]
-        t, T_tr, T_rot = cv["data"]
-        x = (t - t[0]) / ss["t_c"]
-        col = colors[i % len(colors)]
-        c = cv["scene"].collision
-        lab = {"fig1": f"r_t^m={c.max_tangential_restitution:g}", "fig2": f"r_t^m={c.max_tangential_restitution:g}"}.get(
-            name.split("-")[1], f"r_n={c.normal_restitution:g}, mu={c.friction:g}")
-        axes[0].plot(x, T_tr / ss["T_tr_eq"], ".", ms=2, color=col, alpha=0.6, label=lab)
-        axes[0].plot(x, cv["mf_true"][1] / ss["T_tr_eq"], "--", color=col, lw=0.9)
-        axes[0].plot(x, cv["fitA"][1] / ss["T_tr_eq"], "-", color=col, lw=1)
-        if ss["T_rot_eq"] > 0:
-            axes[1].plot(x, T_rot / ss["T_rot_eq"], ".", ms=2, color=col, alpha=0.6)
-            axes[1].plot(x, cv["mf_true"][2] / ss["T_rot_eq"], "--", color=col, lw=0.9)
-            axes[1].plot(x, cv["fitA"][2] / ss["T_rot_eq"], "-", color=col, lw=1)
-    axes[0].set_ylabel("T_tr / T_tr^eq (fitted)")
-    axes[1].set_ylabel("T_rot / T_rot^eq (fitted)")
-    for ax in axes:
-        ax.set_xlabel("t / t_c (fitted)")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.suptitle(f"{title}: dots simulation, dashed MF at the true parameters, solid MF with fitted r_t^m", fontsize=9)
-    try:
-        save_figure_atomic(fig, path, dpi=100)
-    finally:
-        plt.close(fig)
+    return rows, joint
 
 
 def _f(x, nd=3):
@@ -204,28 +168,51 @@ def _table_coulomb(rows):
 
 
 def report(runs_dir, out_dir, engines, log=print):
+    """Fit the runs of ``engines`` in ``runs_dir``, merge them into ``out_dir``/results.json
+    (rows of engines not refitted are kept from the file), draw the three figures from every
+    engine's runs and write ``out_dir``/README.md."""
+    from paper_figures import write_all
+    from roughgas.io import write_json_atomic, write_text_atomic
+
     runs_dir, out_dir = Path(runs_dir), Path(out_dir)
-    results = {}
+    old = out_dir / "results.json"
+    results = _floats(json.loads(old.read_text())) if old.is_file() else {}
     for engine in engines:
         d = runs_dir / engine
         if not d.is_dir():
             continue
         log(f"[{engine}] fitting")
-        rows, joint, curves = analyse_engine(d, log)
+        rows, joint = analyse_engine(d, log)
         results[engine] = dict(rows=rows, joint=joint)
-        for fig in ("fig1", "fig2", "fig3"):
-            names = [r["scene"] for r in rows if r["scene"].startswith(f"paper-{fig}-")]
-            if names:
-                _figure(curves, names, out_dir / f"{fig}_{engine}.png", f"{FIGS[fig][0]} ({engine}), {FIGS[fig][1]}")
-    from roughgas.io import write_json_atomic, write_text_atomic
-
-    write_json_atomic(out_dir / "results.json", results)
-    write_text_atomic(out_dir / "README.md", readme(results))
+    write_json_atomic(out_dir / "results.json", {e: results[e] for e in ("soft", "dsmc", "ed") if e in results})
+    write_all(runs_dir, out_dir, log)
+    old_law = out_dir / OLD_LAW_FILE
+    previous = _floats(json.loads(old_law.read_text())) if old_law.is_file() else None
+    write_text_atomic(out_dir / "README.md", readme(results, previous))
     log(f"wrote {out_dir / 'results.json'} and {out_dir / 'README.md'}")
 
 
-def readme(results):
-    parts = [HEADER]
+def _floats(obj):
+    """JSON as roughgas.io writes it, with its "inf", "-inf", "nan" strings read back as floats."""
+    if isinstance(obj, dict):
+        return {k: _floats(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_floats(v) for v in obj]
+    return float(obj) if obj in ("inf", "-inf", "nan") else obj
+
+
+#: the soft-sphere rows fitted to the runs of the old cundall_strack contact law (kept for the comparison table)
+OLD_LAW_FILE = "results_cundall_strack.json"
+
+
+def soft_laws(results) -> list:
+    """The tangential contact laws of the soft-sphere runs in ``results`` (rows without a
+    ``law`` predate the key: cundall_strack)."""
+    return sorted({r.get("law") or "cundall_strack" for r in results.get("soft", {}).get("rows", [])})
+
+
+def readme(results, previous=None):
+    parts = [HEADER, FIGURES_TEXT]
     for engine, label in (("soft", "Soft-sphere simulator (roughgas.simulate)"), ("dsmc", "DSMC (roughgas.dsmc)"),
                           ("ed", "Event-driven hard discs (roughgas.ed)")):
         if engine not in results:
@@ -233,6 +220,13 @@ def readme(results):
         rows, joint = results[engine]["rows"], results[engine]["joint"]
         Ns = sorted({r["N"] for r in rows})
         parts.append(f"\n## {label}: N = {', '.join(map(str, Ns))}\n")
+        if engine == "soft":
+            by_law = {}
+            for r in rows:
+                by_law.setdefault(r.get("law") or "cundall_strack", []).append(r["scene"])
+            parts.append("\nTangential contact law (`[collision] tangential_model`): " + "; ".join(
+                f"`{law}` ({'all runs' if len(v) == len(rows) else ', '.join(v)})" for law, v in sorted(by_law.items()))
+                + ".\n\n")
         parts.append(_table(rows))
         if joint:
             se = joint["se"]
@@ -246,9 +240,7 @@ def readme(results):
                          "r_t) at the true parameters, and fit C: (r_t^m, mu) free with that closure, one run at a time "
                          "(this closure depends on r_t^m and mu separately).\n\n")
             parts.append(tc)
-        figs = " ".join(f"![{f}]({f}_{engine}.png)" for f in ("fig1", "fig2", "fig3"))
-        parts.append(f"\n{figs}\n")
-    parts.append(findings(results))
+    parts.append(findings(results, previous))
     return "".join(parts)
 
 
@@ -263,24 +255,59 @@ def _row(results, engine, scene):
     return None
 
 
-def findings(results):
-    """The conclusions, written from the numbers in ``results`` (so they regenerate with them)."""
+ENGINE_NAMES = (("dsmc", "DSMC"), ("ed", "event-driven hard discs"), ("soft", "soft spheres"))
+
+#: finite-mu scenes of the old-law comparison table
+COMPARE = ("paper-fig2-rtm-0.5", "paper-fig2-rtm0", "paper-fig2-rtm0.4", "paper-fig2-rtm0.7", "paper-fig2-rtm1",
+           "paper-fig3-mu0.1", "paper-fig3-mu0.2", "paper-fig3-mu1", "paper-fig3-rn0.5")
+
+
+def _law_of(row):
+    return (row or {}).get("law") or "cundall_strack"
+
+
+def old_law_table(results, previous) -> str:
+    """Fit A and the late R of the finite-mu soft-sphere runs, old law (``previous``: the
+    soft rows fitted to the cundall_strack runs) against the current runs, ED and DSMC."""
+    lines = ["| scene | r_t^m true | r_t^m fit A: soft, cundall_strack (old) | soft, impulse_ratio | ED | DSMC "
+             "| late R sim/MF: soft old | soft new | ED | DSMC |", "|---|---|---|---|---|---|---|---|---|---|"]
+    old = {r["scene"]: r for r in previous.get("rows", [])}
+    for name in COMPARE:
+        o, n = old.get(name), _row(results, "soft", name)
+        e, d = _row(results, "ed", name), _row(results, "dsmc", name)
+        if not (o and n and _law_of(n) == "impulse_ratio"):
+            continue
+        fa = lambda r: f"{r['fitA_rtm']:.3f} +- {r['fitA_se']:.3f}" if r else "-"  # noqa: E731
+        lr = lambda r: _f(r["late_R_ratio"]) if r else "-"  # noqa: E731
+        lines.append(f"| {name} | {_g(n['rtm'])} | {fa(o)} | {fa(n)} | {fa(e)} | {fa(d)} | {lr(o)} | {lr(n)} | {lr(e)} | {lr(d)} |")
+    return "\n".join(lines) + "\n" if len(lines) > 2 else ""
+
+
+def findings(results, previous=None):
+    """The conclusions, written from the numbers in ``results`` (so they regenerate with them);
+    ``previous``: the soft-sphere rows of the old contact law, for the comparison table."""
     out = ["\n## What the fits show\n"]
-    for engine, name in (("dsmc", "DSMC"), ("soft", "soft spheres")):
+    for engine, name in ENGINE_NAMES:
         rows = [r for r in results.get(engine, {}).get("rows", []) if r["scene"].startswith("paper-fig1-")]
         if rows:
             dev = max(abs(r["fitA_rtm"] - r["rtm"]) for r in rows)
             rms = max(r["rms_log_T_tr"] for r in rows)
-            out.append(f"* **Fig. 1, mu = inf ({name}, N = {rows[0]['N']}):** the MF theory (constant r_t) describes every "
-                       f"run: fitted r_t^m within {dev:.3f} of the input for all r_t^m, rms log T_tr discrepancy at the "
-                       f"true parameters at most {rms:.3f}.\n")
-    d1, s1 = _row(results, "dsmc", "paper-fig1-rtm0.4"), _row(results, "soft", "paper-fig1-rtm0.4")
-    if d1 and s1:
-        out.append(f"  At r_t^m = 0.4 DSMC gives r_t^m = {d1['fitA_rtm']:.3f} +- {d1['fitA_se']:.3f} (the molecular-chaos gas "
-                   f"is not Gaussian: its R sits ~2% below q(1+r_t)/(1+2q-r_t), late R sim/MF = {d1['late_R_ratio']:.3f}); "
-                   f"the soft-sphere gas gives {s1['fitA_rtm']:.3f} +- {s1['fitA_se']:.3f} with a larger T_tr discrepancy "
-                   f"(rms {s1['rms_log_T_tr']:.3f}, late T_tr sim/MF = {s1['late_T_tr_ratio']:.3f}: collective flow in the "
-                   f"randomly driven gas raises the global T_tr, docs/physics.md#beyond-the-mean-field).\n")
+            law = f", {_law_of(rows[0])} law" if engine == "soft" else ""
+            out.append(f"* **Fig. 1, mu = inf ({name}, N = {rows[0]['N']}{law}):** the MF theory (constant r_t) describes "
+                       f"every run: fitted r_t^m within {dev:.3f} of the input for all r_t^m, rms log T_tr discrepancy at "
+                       f"the true parameters at most {rms:.3f}.\n")
+    d1, e1, s1 = (_row(results, e, "paper-fig1-rtm0.4") for e in ("dsmc", "ed", "soft"))
+    if d1:
+        txt = (f"  At r_t^m = 0.4 DSMC gives r_t^m = {d1['fitA_rtm']:.3f} +- {d1['fitA_se']:.3f} (the molecular-chaos gas "
+               f"is not Gaussian: its R sits ~2% below q(1+r_t)/(1+2q-r_t), late R sim/MF = {d1['late_R_ratio']:.3f})")
+        dense = [(nm, r) for nm, r in (("the event-driven gas", e1), ("the soft-sphere gas", s1)) if r]
+        if dense:
+            txt += "; " + " and ".join(
+                f"{nm} {r['fitA_rtm']:.3f} +- {r['fitA_se']:.3f} (rms log T_tr {r['rms_log_T_tr']:.3f}, late T_tr sim/MF "
+                f"{r['late_T_tr_ratio']:.3f})" for nm, r in dense)
+            txt += (", with a larger T_tr discrepancy: collective flow in the randomly driven dense gas raises the "
+                    "global T_tr (docs/physics.md#beyond-the-mean-field)")
+        out.append(txt + ".\n")
     rows = [r for r in results.get("dsmc", {}).get("rows", []) if r["scene"].startswith("paper-fig2-")]
     if rows:
         txt = ", ".join(f"{_g(r['rtm'])} -> {r['fitA_rtm']:.2f} (rms {r['rms_log_T_tr']:.3f})" for r in rows)
@@ -309,21 +336,42 @@ def findings(results):
                    f"closure: r_t^m = {j['rtm']:.3f} +- {j['se']['rtm']:.3f} (input 0.4) but mu = {j['mu']:.3f} +- "
                    f"{j['se']['mu']:.3f} (input 0.5): the paper's <r_t>, which ignores the spins in the sliding test, "
                    f"needs a smaller effective friction to match the sliding the gas really has.\n")
-    js = results.get("soft", {}).get("joint")
-    if js:
-        out.append(f"  The same joint fit to the soft-sphere runs gives r_t^m = {_f(js['rtm'])} +- {_f(js['se']['rtm'])}, "
-                   f"mu = {_f(js['mu'])} +- {_f(js['se']['mu'])} with chi2/dof = {_f(js['chi2_dof'], 1)}: the paper "
-                   f"closure does not describe the soft-sphere r_n series with any one (r_t^m, mu) (at r_n = 0.5 the "
-                   f"soft-sphere T_tr lies 30% above the theory, see the late T_tr column).\n")
-    sd, dd = _row(results, "soft", "paper-fig2-rtm0.4"), _row(results, "dsmc", "paper-fig2-rtm0.4")
-    if sd and dd:
-        out.append(f"* **Soft spheres at finite mu** deviate more than DSMC (r_n = 0.95, mu = 0.5, r_t^m = 0.4: fitted "
-                   f"r_t^m {sd['fitA_rtm']:.3f} +- {sd['fitA_se']:.3f} vs DSMC {dd['fitA_rtm']:.3f} +- {dd['fitA_se']:.3f}). "
-                   f"The Cundall-Strack tangential spring with a Coulomb cap reproduces the hard-sphere rule only "
-                   f"approximately near the Coulomb kink (benchmarks/contact/: impact-averaged r_t 0.277 against 0.362), "
-                   f"so soft-sphere fits measure the contact model's effective (r_t^m, mu), not those of the "
-                   f"three-parameter hard-sphere rule the MF theory is written for.\n")
-    for engine, name in (("dsmc", "DSMC"), ("soft", "soft spheres")):
+    for engine, name in (("ed", "event-driven"), ("soft", "soft-sphere")):
+        js, r05 = results.get(engine, {}).get("joint"), _row(results, engine, "paper-fig3-rn0.5")
+        if js:
+            hot = (f" (at r_n = 0.5 the {name} T_tr lies {100 * (r05['late_T_tr_ratio'] - 1):.0f}% above the theory, "
+                   f"see the late T_tr column)") if r05 else ""
+            verdict = ("does not describe the dense gas's r_n series with one (r_t^m, mu)" if js["chi2_dof"] > 3
+                       else "describes the series")
+            out.append(f"  The same joint fit to the {name} runs gives r_t^m = {_f(js['rtm'])} +- {_f(js['se']['rtm'])}, "
+                       f"mu = {_f(js['mu'])} +- {_f(js['se']['mu'])} with chi2/dof = {_f(js['chi2_dof'], 1)}: the paper "
+                       f"closure {verdict}{hot}.\n")
+    sd, dd, ed = (_row(results, e, "paper-fig2-rtm0.4") for e in ("soft", "dsmc", "ed"))
+    if sd and dd and _law_of(sd) == "impulse_ratio":
+        vs_ed = (f", event-driven hard discs {ed['fitA_rtm']:.3f} +- {ed['fitA_se']:.3f}; late R sim/MF soft "
+                 f"{sd['late_R_ratio']:.3f}, ED {ed['late_R_ratio']:.3f}") if ed else ""
+        out.append(f"* **Soft spheres at finite mu, `impulse_ratio` law** (the default: binary contacts return the "
+                   f"hard-sphere rule, benchmarks/contact/): r_n = 0.95, mu = 0.5, r_t^m = 0.4: fitted r_t^m "
+                   f"{sd['fitA_rtm']:.3f} +- {sd['fitA_se']:.3f} (N = {sd['N']}) against DSMC {dd['fitA_rtm']:.3f} +- "
+                   f"{dd['fitA_se']:.3f}{vs_ed}. The soft spheres are compared with the event-driven gas of the same "
+                   f"density, which shares their spatial correlations; DSMC has none.\n")
+        if previous:
+            o = _row({"soft": previous}, "soft", "paper-fig2-rtm0.4")
+            if o:
+                out.append(f"  With the old `cundall_strack` law (the tangential spring capped at mu F_n, the default "
+                           f"before `impulse_ratio`) finite-mu contacts acted like a smaller friction: the same run gave "
+                           f"r_t^m {o['fitA_rtm']:.3f} +- {o['fitA_se']:.3f} and late R sim/MF {o['late_R_ratio']:.3f} "
+                           f"(the spring sticks and slips within one contact; benchmarks/contact/: impact-averaged r_t "
+                           f"0.277 against the rule's 0.362). Old law against new, finite-mu runs (fits of the old runs "
+                           f"kept in {OLD_LAW_FILE}):\n\n")
+                out.append(old_law_table(results, previous))
+    elif sd and dd:
+        out.append(f"* **Soft spheres at finite mu, old `cundall_strack` law** deviate more than DSMC (r_n = 0.95, mu = 0.5, "
+                   f"r_t^m = 0.4: fitted r_t^m {sd['fitA_rtm']:.3f} +- {sd['fitA_se']:.3f} vs DSMC {dd['fitA_rtm']:.3f} +- "
+                   f"{dd['fitA_se']:.3f}): the Cundall-Strack spring with a Coulomb cap reproduces the hard-sphere rule "
+                   f"only approximately near the Coulomb kink (benchmarks/contact/: impact-averaged r_t 0.277 against "
+                   f"0.362), so with that law finite-mu contacts act like a smaller friction.\n")
+    for engine, name in ENGINE_NAMES:
         rows = results.get(engine, {}).get("rows", [])
         if not rows:
             continue
@@ -333,16 +381,46 @@ def findings(results):
         out.append(f"\n**{name}: paper closure within rms log T_tr <= {GOOD_RMS:g} of the simulation** for "
                    f"{len(good)} of {len(rows)} runs; beyond it: " + ("; ".join(f"{lab(r)} ({r['rms_log_T_tr']:.3f})" for r in bad)
                                                                       if bad else "none") + ".\n")
+    finite = [r for r in results.get("soft", {}).get("rows", []) if math.isfinite(r["mu"]) and r["rtm"] > -1]
+    new_law = bool(finite) and all(_law_of(r) == "impulse_ratio" for r in finite)
     out.append("\nVerdict: the paper's finding holds: the MF theory is good near r_n = 1 for mu = inf at every "
                "r_t^m, and deviates at mu = 0.5 for r_t^m near 1 (and at small mu); the homogeneous DSMC gas, "
                "which satisfies the theory's molecular-chaos assumption, shows the same deviations, so they come "
                "from the paper's closure (an impact-averaged r_t in constant-r_t rates), which the Gaussian "
-               "closure with the per-collision Coulomb r_t removes. In the soft-sphere simulations the same "
-               "pattern sits on top of two effects the MF theory does not contain: the global T_tr exceeds the "
-               "MF value by several per cent even at mu = inf (collective flow of the randomly driven gas; see "
-               "the late T_tr sim/MF column), and at finite mu the soft contact law slides more than the "
-               "hard-sphere rule, lowering the fitted r_t^m further.\n")
+               "closure with the per-collision Coulomb r_t removes. In the dense gas (event-driven hard discs and "
+               "soft spheres) the same pattern sits on top of an effect the MF theory does not contain: the global "
+               "T_tr exceeds the MF value by several per cent even at mu = inf (collective flow of the randomly "
+               "driven gas; see the late T_tr sim/MF column), most at small r_n.")
+    dev = lambda rows: max((abs(r["fitA_rtm"] - e["fitA_rtm"]), r["scene"]) for r in rows  # noqa: E731
+                           if (e := _row(results, "ed", r["scene"])) and r["scene"] in COMPARE) if rows else None
+    now = dev(finite) if "ed" in results else None
+    if new_law and now:
+        was = dev([r for r in (previous or {}).get("rows", []) if r["scene"] in COMPARE]) if previous else None
+        out.append(f" At finite mu the soft spheres with the `impulse_ratio` law fit an r_t^m within {now[0]:.3f} of "
+                   f"the event-driven gas's on the runs of the table above (largest at {now[1]})"
+                   + (f"; with the old `cundall_strack` law within {was[0]:.3f} ({was[1]})" if was else "") + ".\n")
+    elif finite:
+        out.append(" With the old `cundall_strack` contact law of these soft-sphere runs the soft contacts slide more "
+                   "than the hard-sphere rule at finite mu, lowering the fitted r_t^m further.\n")
+    else:
+        out.append("\n")
     return "".join(out)
+
+
+FIGURES_TEXT = """
+## Figures
+
+The paper's three figures, every engine in the same panels beside the MF closures
+(fits/paper_figures.py; notebooks/02_paper_figures.py draws the same from runs/): T_tr/T_tr^eq
+and T_rot/T_rot^eq against t/t_c (proportional to the paper's t gamma^{2/3}), T^eq and t_c of
+the MF theory with the paper closure. Colour: the varied parameter; marker: the engine (dot:
+event-driven hard discs, open triangle: DSMC, cross: soft spheres, the contact law in the
+legend); line style: the closure (solid paper, dashed coulomb, dotted constant).
+
+![Fig. 1](fig1.png)
+![Fig. 2](fig2.png)
+![Fig. 3](fig3.png)
+"""
 
 
 HEADER = """# Mean-field fits to simulations of the paper's parameter sets

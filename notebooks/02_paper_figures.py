@@ -12,20 +12,26 @@
 # ---
 
 # %% [markdown]
-# # 02 The paper's figures: simulation against mean-field theory
+# # 02 The paper's figures: every engine beside the mean-field closures
 #
-# Cafiero & Luding plot T_tr/T_tr^eq and T_rot/T_rot^eq against t/t_c for
+# Cafiero & Luding plot T_tr/T_tr^eq and T_rot/T_rot^eq against the rescaled time t gamma^{2/3}
+# (proportional to t/t_c) for
 #
-# * Fig. 1: r_n = 0.95, mu = inf (10^7 in the paper), r_t^m from -1 to 1;
+# * Fig. 1: r_n = 0.95, mu = inf (10^7 in the paper), (a)-(b) r_t^m > 0, (c)-(d) r_t^m <= 0;
 # * Fig. 2: r_n = 0.95, mu = 0.5, the same r_t^m;
 # * Fig. 3: r_t^m = 0.4 with several mu (a, b) and mu = 0.5 with several r_n (c, d);
 #
-# all at phi = 0.34. Here T^eq and t_c are those of the MF theory with the paper closure (the
-# 2D-consistent gamma, see 01_theory), and the MF curves start from each simulation's first
-# sample. Simulations: the run directories in fits/runs/ed/ (event-driven hard discs, the paper's
-# method; made by `python fits/make_fits.py --engines ed`) or else fits/runs/soft/ (soft spheres),
-# N and engine stated in each legend, when present; otherwise fresh runs at a reduced size with
-# `ROUGHGAS_ENGINE` (default dsmc) and N = 11025 x `ROUGHGAS_NOTEBOOK_SCALE` (at least 300).
+# all at phi = 0.34, from event-driven simulations at N = 11025. Here each figure shows in the
+# same panels the event-driven hard discs (the paper's method), DSMC (the homogeneous
+# Enskog-Boltzmann gas the theory assumes) and the soft spheres (contact law in the legend), with
+# the MF curves of the three closures (`paper`, `coulomb`, `constant`; docs/physics.md): colour
+# for the parameter, marker for the engine, line style for the closure. T^eq and t_c are those of
+# the paper closure (2D-consistent gamma, see 01_theory); the MF curves start from the first
+# sample of the event-driven run. The runs are read from fits/runs/<engine>/ (made by
+# `python fits/make_fits.py`), not re-simulated; the drawing is fits/paper_figures.py, which also
+# writes fits/fig{1,2,3}.png. Without run directories (a bare checkout) the notebook runs each
+# scene afresh at a reduced size with `ROUGHGAS_ENGINE` (default dsmc) and N = 11025 x
+# `ROUGHGAS_NOTEBOOK_SCALE` (at least 300).
 
 # %%
 import math
@@ -41,8 +47,6 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import roughgas
-from roughgas import meanfield as mf
-from roughgas.fit import driven_params, load_run
 from roughgas.scenes import load_scene
 
 SCALE = float(os.environ.get("ROUGHGAS_NOTEBOOK_SCALE", "1"))
@@ -55,29 +59,20 @@ if REPO is None:
     raise FileNotFoundError(f"no roughgas repository (fits/ and notebooks/) above {_START}")
 OUT = Path(os.environ.get("ROUGHGAS_NOTEBOOK_OUT", REPO / "notebooks" / "out"))  # figures
 OUT.mkdir(parents=True, exist_ok=True)
-ROOT = Path(os.environ.get("ROUGHGAS_FITS_DIR", REPO / "fits"))
-RUN_ENGINES = ("ed", "soft")  # the first with a run directory for a scene is plotted
+ROOT = Path(os.environ.get("ROUGHGAS_FITS_DIR", REPO / "fits"))  # the run directories: ROOT/runs/<engine>/<scene>
 ENGINE = os.environ.get("ROUGHGAS_ENGINE", "dsmc")
 N_FRESH = max(300, int(11025 * SCALE))
 DURATION = 20.0 if SCALE >= 1 else max(4.0, 20.0 * SCALE)
-FIGURES = {
-    "fig1": [f"paper-fig1-rtm{r}" for r in ("-1", "-0.5", "0", "0.4", "0.7", "1")],
-    "fig2": [f"paper-fig2-rtm{r}" for r in ("-1", "-0.5", "0", "0.4", "0.7", "1")],
-    "fig3ab": [f"paper-fig3-mu{m}" for m in ("0.1", "0.2", "0.5", "1", "inf")],
-    "fig3cd": [f"paper-fig3-rn{r}" for r in ("0.5", "0.7", "0.8", "0.9", "0.95")],
-}
-if SCALE < 1:  # CI: a few curves per figure
-    FIGURES = {k: v[:: max(1, int(round(1 / max(SCALE, 0.2))))] for k, v in FIGURES.items()}
-
 
 # %%
-def simulation(name):
-    """(t, T_tr, T_rot, scene, label) from fits/runs/{ed,soft}/<name> or a fresh reduced run."""
-    for engine in RUN_ENGINES:
-        d = ROOT / "runs" / engine / name
-        if (d / "temperatures.csv").is_file():
-            run, scene = load_run(d)
-            return run.t, run.T_tr, run.T_rot, scene, f"{engine}, N = {scene.particles.N}"
+sys.path.insert(0, str(REPO / "fits"))
+import paper_figures as P  # noqa: E402  (fits/paper_figures.py)
+
+from_runs = P.runs_source(ROOT / "runs")
+
+
+def fresh(name):
+    """A reduced run of scene ``name`` with ENGINE (used only where fits/runs has none)."""
     import importlib
 
     module = importlib.import_module({"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc", "ed": "roughgas.ed"}[ENGINE])
@@ -85,84 +80,65 @@ def simulation(name):
                                         "protocol.equilibration_time": min(5.0, DURATION / 2),
                                         "protocol.sample_interval": DURATION / 40})
     res = module.run(scene)
-    return np.asarray(res.t), np.asarray(res.T_tr), np.asarray(res.T_rot), scene, f"{ENGINE}, N = {N_FRESH}"
+    return P.Series(np.asarray(res.t), np.asarray(res.T_tr), np.asarray(res.T_rot), scene,
+                    scene.collision.tangential_model if ENGINE == "soft" else None)
 
 
-def label_of(scene, key):
-    c = scene.collision
-    if key in ("fig1", "fig2"):
-        return f"r_t^m = {c.max_tangential_restitution:g}"
-    if key == "fig3ab":
-        return f"mu = {c.friction:g}"
-    return f"r_n = {c.normal_restitution:g}"
+def source(name):
+    return from_runs(name) or {ENGINE: fresh(name)}
 
 
-def figure(key, names, title):
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    rows = []
-    for i, name in enumerate(names):
-        t, T_tr, T_rot, scene, how = simulation(name)
-        params = driven_params(scene)
-        ss = mf.steady_state(params, "paper")
-        theory = mf.solve(params, t - t[0], T_tr0=float(T_tr[0]), T_rot0=float(T_rot[0]), closure="paper")
-        x = (t - t[0]) / float(ss.t_c)
-        c = colors[i % len(colors)]
-        lab = label_of(scene, key)
-        axes[0].plot(x, T_tr / float(ss.T_tr_eq), ".", ms=2.5, color=c, label=f"{lab} ({how})")
-        axes[0].plot(x, np.asarray(theory.T_tr) / float(ss.T_tr_eq), "-", color=c, lw=1)
-        if float(ss.T_rot_eq) > 0:
-            axes[1].plot(x, T_rot / float(ss.T_rot_eq), ".", ms=2.5, color=c)
-            axes[1].plot(x, np.asarray(theory.T_rot) / float(ss.T_rot_eq), "-", color=c, lw=1)
-        late = t >= t[0] + 0.5 * (t[-1] - t[0])
-        rot_mf = float(np.mean(np.asarray(theory.T_rot)[late]))
-        rows.append((name, how, float(np.mean(T_tr[late]) / np.mean(np.asarray(theory.T_tr)[late])),
-                     float(np.mean(T_rot[late]) / rot_mf) if rot_mf > 0 else math.nan))
-    axes[0].set_ylabel("T_tr / T_tr^eq")
-    axes[1].set_ylabel("T_rot / T_rot^eq")
-    for ax in axes:
-        ax.set_xlabel("t / t_c")
-        ax.axhline(1.0, color="0.6", lw=0.8)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.suptitle(f"{title}: dots simulation, lines MF theory (paper closure)")
+# At reduced size (the test suite) a few curves per figure: every k-th scene of each panel.
+k = 1 if SCALE >= 1 else int(round(1 / max(SCALE, 0.2)))
+SUBSET = None if k == 1 else {n for _, pairs in P.FIGURES.values() for _, ns in pairs for n in ns[::k]}
+
+
+def figure(key):
+    fig, rows = P.paper_figure(key, source, names=SUBSET)
     fig.savefig(OUT / f"02_{key}.png", dpi=100)
-    print(title)
-    for r in rows:
-        print(f"  {r[0]:<22} {r[1]:<18} late T_tr sim/MF = {r[2]:.3f}, T_rot sim/MF = {r[3]:.3f}")
+    print(P.FIGURES[key][0], "- late-half means, simulation over MF:")
+    print(P.format_rows(rows))
     return rows
 
 
 # %% [markdown]
-# ## Fig. 1: r_n = 0.95, mu = inf
+# ## Fig. 1: r_n = 0.95, mu = inf (the three closures coincide: r_t = r_t^m)
 
 # %%
-fig1 = figure("fig1", FIGURES["fig1"], "Fig. 1 (r_n = 0.95, mu = inf)")
+fig1 = figure("fig1")
 
 # %% [markdown]
 # ## Fig. 2: r_n = 0.95, mu = 0.5
 
 # %%
-fig2 = figure("fig2", FIGURES["fig2"], "Fig. 2 (r_n = 0.95, mu = 0.5)")
+fig2 = figure("fig2")
 
 # %% [markdown]
-# ## Fig. 3a-b: r_n = 0.95, r_t^m = 0.4, several mu; Fig. 3c-d: mu = 0.5, r_t^m = 0.4, several r_n
+# ## Fig. 3: r_t^m = 0.4; (a)-(b) r_n = 0.95, several mu; (c)-(d) mu = 0.5, several r_n
 
 # %%
-fig3ab = figure("fig3ab", FIGURES["fig3ab"], "Fig. 3a-b (r_n = 0.95, r_t^m = 0.4)")
-fig3cd = figure("fig3cd", FIGURES["fig3cd"], "Fig. 3c-d (mu = 0.5, r_t^m = 0.4)")
+fig3 = figure("fig3")
 
 # %% [markdown]
-# For mu = inf (Fig. 1) the MF theory describes the simulations to within 10% in the late
-# (steady) half of every run (the hard-disc and soft-sphere gases sit a few per cent above it:
-# collective flow, see benchmarks/ed/README.md);
-# at finite mu the paper closure can be off by much more (Fig. 3a-b at mu = 0.1). The per-cent
-# level differences are the subject of fits/README.md.
+# For mu = inf (Fig. 1) the MF theory describes every engine to within 10% in the late (steady)
+# half of every run: DSMC to its statistical error and its known non-Gaussian offset, the dense
+# hard-disc and soft-sphere gases a few per cent above it (collective flow, benchmarks/ed/README.md).
+# At finite mu the paper closure can be off by much more (Fig. 3a-b at mu = 0.1: DSMC's T_tr
+# about 25% above it); the `coulomb` closure (the per-collision Coulomb r_t averaged over
+# Gaussian velocities and spins) follows DSMC there too. fits/README.md has the fitted numbers.
 
 # %%
-for name, how, a, b in fig1:
-    assert 0.9 < a < 1.1, (name, a)
-for rows in (fig2, fig3ab, fig3cd):
-    for name, how, a, b in rows:
-        assert math.isfinite(a) and a > 0, (name, a)
+rows = fig1 + fig2 + fig3
+for r in fig1:
+    assert 0.9 < r["T_tr/paper"] < 1.1, r
+for r in rows:
+    assert math.isfinite(r["T_tr/paper"]) and r["T_tr/paper"] > 0, r
+    if r["engine"] == "dsmc":
+        # DSMC solves the Enskog-Boltzmann equation whose Gaussian moment closure with the
+        # per-collision Coulomb r_t is the coulomb closure (= constant = paper at mu = inf): its
+        # late T_tr differs only by the non-Gaussian offset (steady T_tr within 0.83% of the
+        # closure over the paper's sets, benchmarks/engines/table.md) and statistics (relative
+        # scatter of a sample's T_tr ~ sqrt(2/N), shrunk by the late-half average: < 1/sqrt(N)).
+        tol = 0.02 + 1 / math.sqrt(r["N"])
+        assert abs(r["T_tr/coulomb"] - 1) < tol, (r, tol)
 plt.close("all")
