@@ -108,7 +108,6 @@ from ._validate import ParameterError
 from .collision import CollisionRule, collide
 from .meanfield import pair_correlation
 from .output import RunResult
-from .scenes import Numerics
 
 __all__ = ["run", "run_batch", "DSMCState", "Constants", "trace_count", "DEFAULT_DT_FACTOR", "KICK_SAWTOOTH", "METHODS",
            # the kernel's pieces (the engine roughgas.engines.DSMC and the tests use them)
@@ -125,8 +124,6 @@ KICK_SAWTOOTH = 0.1
 METHODS = ("sequential", "ntc")
 
 _KICK_STREAM = np.uint64(0x3C6EF372FE94F82B)
-_DEFAULT_NUMERICS = Numerics()
-_IGNORED_NUMERICS = ("contact_time", "steps_per_contact", "skin", "neighbor_capacity", "stepping")
 
 
 _mix = mix64  # SplitMix64 finaliser (uint64 -> uint64)
@@ -346,7 +343,7 @@ def kick(state: DSMCState, consts: Constants, span):
 def _kick_span(state: DSMCState, consts: Constants, T_tr=None):
     """Time between kicks: m xi0^2 span = kick_sawtooth x T_tr (inf without driving) [time].
 
-    ``T_tr``: the state's m <|v - V|^2> / 2 if already known (``_temperatures``' third value).
+    ``T_tr``: the state's m <|v - V|^2> / 2 if already known (``temperatures``' third value).
     """
     if T_tr is None:
         v = state.v.astype(jnp.float64)
@@ -357,7 +354,7 @@ def _kick_span(state: DSMCState, consts: Constants, T_tr=None):
     return jnp.where(power > 0, consts.kick_sawtooth * T_tr / jnp.where(power > 0, power, 1.0), jnp.inf)
 
 
-def _temperatures(state: DSMCState, consts: Constants):
+def temperatures(state: DSMCState, consts: Constants):
     """(T_tr at the saw-tooth mid-point, T_rot, T_tr now) [energy] (the ghost, at rest, adds nothing)."""
     v = state.v.astype(jnp.float64)
     N = _n_real(state)
@@ -447,7 +444,7 @@ def _advance(state: DSMCState, consts: Constants, deltas, n_cand: int):
         s, vmax2, span = carry
         s = jax.vmap(_remix)(s, consts)
         s, n, vmax2 = _advance_interval(s, consts, delta, n_cand, vmax2, span)
-        T_tr, T_rot, T_now = jax.vmap(_temperatures)(s, consts)
+        T_tr, T_rot, T_now = jax.vmap(temperatures)(s, consts)
         span = jax.vmap(_kick_span)(s, consts, T_now)
         return (s, vmax2, span), {"T_tr": T_tr, "T_rot": T_rot, "collisions": s.collisions, "steps": n}
 
@@ -517,8 +514,8 @@ def _compiler_options() -> dict:
 
 _COMPILER_OPTIONS = _compiler_options()
 _JIT_OPTIONS = {"compiler_options": _COMPILER_OPTIONS} if _COMPILER_OPTIONS else {}
-_advance_jit = jax.jit(_advance_single, static_argnums=3, **_JIT_OPTIONS)
-_advance_batch_jit = jax.jit(_advance, static_argnums=3, **_JIT_OPTIONS)
+advance_jit = jax.jit(_advance_single, static_argnums=3, **_JIT_OPTIONS)
+advance_batch_jit = jax.jit(_advance, static_argnums=3, **_JIT_OPTIONS)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -548,7 +545,7 @@ def constants(scene, *, equilibrate: bool, kick_sawtooth: float = None) -> Const
     )
 
 
-def _dtype(scene):
+def dtype_of(scene):
     return jnp.float32 if scene.numerics.dtype == "float32" else jnp.float64
 
 
@@ -575,12 +572,12 @@ def initial_state(scene, ghost: bool = True) -> DSMCState:
         ghost = jnp.asarray(N, jnp.int32)
     else:
         ghost = None
-    dt = _dtype(scene)
+    dt = dtype_of(scene)
     return DSMCState(jnp.asarray(v, dt), jnp.asarray(w, dt), jnp.asarray(0, jnp.uint64),
                      jnp.asarray(0, jnp.int64), jnp.asarray(0.0, jnp.float64), ghost)
 
 
-def _schedule(scene):
+def schedule(scene):
     """(sample times t_k = k dt_s for k = 0..S, chunk length K in samples, equilibration intervals)."""
     pr = scene.protocol
     S = int(math.floor(pr.duration / pr.sample_interval + 1e-9))
@@ -595,22 +592,18 @@ def _schedule(scene):
     return np.arange(S + 1) * pr.sample_interval, K, np.asarray(eq, float)
 
 
-def _check_batch(scenes: Sequence) -> None:
+def check_batch(scenes: Sequence) -> None:
     if not scenes:
         raise ParameterError("run_batch needs at least one scene")
     N = {s.particles.N for s in scenes}
     if len(N) > 1:
         raise ParameterError(f"run_batch: all scenes need the same [particles] N; got {sorted(N)}")
-    S = {len(_schedule(s)[0]) for s in scenes}
+    S = {len(schedule(s)[0]) for s in scenes}
     if len(S) > 1:
         raise ParameterError("run_batch: all scenes need the same number of samples (duration / sample_interval)")
-    dts = {_dtype(s) for s in scenes}
+    dts = {dtype_of(s) for s in scenes}
     if len(dts) > 1:
         raise ParameterError("run_batch: all scenes need the same [numerics] dtype")
-
-
-def _stack(trees):
-    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *trees)
 
 
 def run_batch(scenes: Sequence, *, progress: bool = False, checkpoint_dir=None, resume: bool = False,

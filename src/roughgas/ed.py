@@ -49,7 +49,7 @@ from ._rng import _GOLDEN, mix64
 from ._validate import ParameterError
 from .initial import initial_velocities, lattice, mean_free_time, reference_temperature
 from .output import RunResult
-from .scenes import Numerics
+from .scenes import SOFT_SPHERE_NUMERICS
 
 __all__ = ["run", "run_batch", "EventDriven", "EDPlan", "EDState", "DEFAULT_TC", "DEFAULT_KICKS"]
 
@@ -60,8 +60,6 @@ DEFAULT_KICKS = 1.0
 DEFAULT_CHUNKS = 20
 
 _STREAM = np.uint64(0x6A09E667F3BCC909)  # the ED stream, apart from the DSMC and soft-sphere ones
-_DEFAULT_NUMERICS = Numerics()
-_IGNORED_NUMERICS = ("contact_time", "steps_per_contact", "skin", "neighbor_capacity", "stepping")
 
 
 def _seed_base(seed: int) -> np.uint64:
@@ -313,7 +311,7 @@ class EventDriven:
                 "overlap_tolerance": K.OVERLAP_TOL,
                 "T_tr_local_cells": plan.local_cells,
                 "sampling": "instantaneous (kicks at Poisson times: no saw-tooth)",
-                "ignored_numerics": [k for k in _IGNORED_NUMERICS if getattr(s.numerics, k) != getattr(_DEFAULT_NUMERICS, k)],
+                "ignored_numerics": s.numerics.changed(SOFT_SPHERE_NUMERICS),
                 "dtype": "float64",
             })
         return out

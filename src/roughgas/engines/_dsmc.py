@@ -22,7 +22,8 @@ import numpy as np
 
 from .. import dsmc as D
 from .._validate import ParameterError, check_range
-from ._base import Engine, Plan
+from ..scenes import SOFT_SPHERE_NUMERICS
+from ._base import Engine, Plan, stack_trees
 from ._registry import register_engine
 
 __all__ = ["DSMC"]
@@ -35,7 +36,7 @@ class _NTCKernel:
 
     def __init__(self, B: int):
         self.batched = B > 1
-        self.advance_fn = D._advance_batch_jit if self.batched else D._advance_jit
+        self.advance_fn = D.advance_batch_jit if self.batched else D.advance_jit
 
     def state(self, s):
         return s
@@ -130,11 +131,11 @@ class DSMC(Engine):
 
     def prepare(self, scenes) -> Plan:
         scenes = list(scenes)
-        D._check_batch(scenes)
+        D.check_batch(scenes)
         B = len(scenes)
         kernel = _KERNELS[self.method](B)
         N = scenes[0].particles.N
-        sched = [D._schedule(s) for s in scenes]
+        sched = [D.schedule(s) for s in scenes]
         S1 = len(sched[0][0])
         K = sched[0][1]
         n_eq = max(len(x[2]) for x in sched)
@@ -144,8 +145,8 @@ class DSMC(Engine):
 
         # elastic smooth equilibration keeps a Maxwellian stationary at any dt (|g| is conserved by
         # each collision: detailed balance), so it runs at the majorant limit
-        consts_eq = prep(D._stack([D.constants(s, equilibrate=True, kick_sawtooth=self.kick_sawtooth) for s in scenes]))
-        consts_run = prep(D._stack([D.constants(s, equilibrate=False, kick_sawtooth=self.kick_sawtooth)
+        consts_eq = prep(stack_trees([D.constants(s, equilibrate=True, kick_sawtooth=self.kick_sawtooth) for s in scenes]))
+        consts_run = prep(stack_trees([D.constants(s, equilibrate=False, kick_sawtooth=self.kick_sawtooth)
                                     for s in scenes]))
         eq = np.zeros((B, n_eq))
         for i, x in enumerate(sched):
@@ -168,7 +169,7 @@ class DSMC(Engine):
 
     def initial_state(self, plan: _DSMCPlan) -> _DSMCState:
         k = plan.kernel
-        s = D._stack([D.initial_state(sc, ghost=k.ghost) for sc in plan.scenes])
+        s = stack_trees([D.initial_state(sc, ghost=k.ghost) for sc in plan.scenes])
         s = s if k.batched else jax.tree_util.tree_map(lambda a: a[0], s)
         return _DSMCState(k.state(s), driven_steps=np.zeros(len(plan.scenes)))
 
@@ -198,7 +199,7 @@ class DSMC(Engine):
         return st
 
     def observe(self, plan: _DSMCPlan, st: _DSMCState) -> dict:
-        temps = jax.vmap(D._temperatures) if plan.kernel.batched else D._temperatures
+        temps = jax.vmap(D.temperatures) if plan.kernel.batched else D.temperatures
         T_tr, T_rot, _ = temps(jax.tree_util.tree_map(jnp.asarray, st.s), plan.consts_run)
         B = len(plan.scenes)
         return {"T_tr": np.atleast_1d(np.asarray(T_tr)).astype(float), "T_rot": np.atleast_1d(np.asarray(T_rot)).astype(float),
@@ -224,7 +225,7 @@ class DSMC(Engine):
         return arrays, {k: getattr(st, k) for k in self._COUNTERS}
 
     def state_from_arrays(self, plan: _DSMCPlan, a: dict, meta: dict) -> _DSMCState:
-        dt = D._dtype(plan.scenes[0])
+        dt = D.dtype_of(plan.scenes[0])
         N = plan.scenes[0].particles.N
         k = plan.kernel
         s = D.DSMCState(jnp.asarray(a["v"], dt), jnp.asarray(a["w"], dt), jnp.asarray(a["step"], jnp.uint64),
@@ -248,8 +249,7 @@ class DSMC(Engine):
                 "dt": float(plan.durations[i] / steps_i) if steps_i else float("nan"), "steps": int(steps_i),
                 **plan.kernel.info(self, plan.n_cand),
                 "kick_sawtooth": self.kick_sawtooth, "batch_size": len(plan.scenes),
-                "ignored_numerics": [k for k in D._IGNORED_NUMERICS
-                                     if getattr(scene.numerics, k) != getattr(D._DEFAULT_NUMERICS, k)],
+                "ignored_numerics": scene.numerics.changed(SOFT_SPHERE_NUMERICS),
                 "dtype": scene.numerics.dtype,
                 "sampling": "T_tr at the mid-point of the last kick's saw-tooth (see roughgas.dsmc)",
             })

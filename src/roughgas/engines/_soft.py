@@ -29,7 +29,7 @@ from .. import neighbors as nb
 from .. import simulate as sim
 from .._config import JIT_OPTIONS
 from ..initial import initial_velocities, lattice
-from ._base import Engine, Plan
+from ._base import Engine, Plan, stack_trees
 from ._registry import register_engine
 
 
@@ -42,10 +42,6 @@ def _drive_key(seed: int):
 
 
 _COMPILED: dict = {}
-
-
-def _stack(trees):
-    return jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *trees)
 
 
 def _steps(cfg: ig.Config, s, params, n_steps):

@@ -132,6 +132,16 @@ class Numerics:
     }
     _choices = {"dtype": ("float64", "float32"), "stepping": ("windowed", "uniform")}
 
+    def changed(self, keys) -> list[str]:
+        """The keys among ``keys`` set to something other than the default (for reporting
+        knobs an engine ignores, e.g. a DSMC run given a soft-sphere contact_time)."""
+        default = Numerics()
+        return [k for k in keys if getattr(self, k) != getattr(default, k)]
+
+
+# the [numerics] keys only the soft-sphere engine reads: DSMC and ED record them as ignored
+SOFT_SPHERE_NUMERICS = ("contact_time", "steps_per_contact", "skin", "neighbor_capacity", "stepping")
+
 
 SECTIONS = {"particles": Particles, "collision": Collision, "driving": Driving, "protocol": Protocol, "numerics": Numerics}
 
