@@ -99,12 +99,21 @@ def steady_state(params: MeanFieldParams, closure: Closure | str = "paper") -> S
       paper_rate = slow_rate = 0, fast_rate = inf where a second mode relaxes (else 0).
     """
     closure = get_closure(closure)
-    shape = jnp.broadcast_shapes(*(jnp.shape(x) for x in jax.tree_util.tree_leaves(params)))
+    return _over_batch(lambda p: _scalar_steady_state(p, closure), params)
+
+
+def _over_batch(scalar_fn, params: MeanFieldParams, *temperatures):
+    """``scalar_fn(params, *temperatures)`` for one set, applied over the broadcast batch of
+    the parameter fields and the temperatures (numpy broadcasting): the flattened batch is
+    vmapped and each output gets the batch shape in front of its per-set shape."""
+    leaves = list(jax.tree_util.tree_leaves(params)) + [jnp.asarray(T, float) for T in temperatures]
+    shape = jnp.broadcast_shapes(*(jnp.shape(x) for x in leaves))
     if shape == ():
-        return _scalar_steady_state(params, closure)
+        return scalar_fn(params, *temperatures)
     flat = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, shape).reshape(-1), params)
-    out = jax.vmap(lambda p: _scalar_steady_state(p, closure))(flat)
-    return jax.tree_util.tree_map(lambda x: x.reshape(shape), out)
+    temps = [jnp.broadcast_to(jnp.asarray(T, float), shape).reshape(-1) for T in temperatures]
+    out = jax.vmap(scalar_fn)(flat, *temps)
+    return jax.tree_util.tree_map(lambda x: x.reshape(shape + x.shape[1:]), out)
 
 
 def _scalar_steady_state(params: MeanFieldParams, closure: Closure) -> SteadyState:
@@ -152,9 +161,15 @@ def _scalar_steady_state(params: MeanFieldParams, closure: Closure) -> SteadySta
 
 
 def jacobian(params: MeanFieldParams, T_tr, T_rot, closure: Closure | str = "paper"):
-    """2x2 Jacobian d(dT/dt)/dT at (T_tr > 0, T_rot) [1/time], rows (tr, rot)."""
-    closure = get_closure(closure)
+    """2x2 Jacobian d(dT/dt)/dT at (T_tr > 0, T_rot) [1/time], rows (tr, rot).
 
+    Batched parameters or temperatures (broadcast as numpy does) give shape batch + (2, 2).
+    """
+    closure = get_closure(closure)
+    return _over_batch(lambda p, a, b: _scalar_jacobian(p, a, b, closure), params, T_tr, T_rot)
+
+
+def _scalar_jacobian(params: MeanFieldParams, T_tr, T_rot, closure: Closure):
     def f(y):
         return jnp.stack(temperature_rates(params, y[0], y[1], closure))
 
@@ -162,8 +177,16 @@ def jacobian(params: MeanFieldParams, T_tr, T_rot, closure: Closure | str = "pap
 
 
 def linearised_rates(params: MeanFieldParams, T_tr, T_rot, closure: Closure | str = "paper"):
-    """(slow, fast) relaxation rates, minus the eigenvalues of the Jacobian [1/time]."""
+    """(slow, fast) relaxation rates, minus the eigenvalues of the Jacobian [1/time].
+
+    Batched parameters or temperatures give two arrays of the broadcast batch shape.
+    """
     J = jacobian(params, T_tr, T_rot, closure)
+    return _rates_from_jacobian(J)
+
+
+def _rates_from_jacobian(J):
+    J = jnp.moveaxis(J, (-2, -1), (0, 1))  # rows and columns first: works for any batch shape
     tr = J[0, 0] + J[1, 1]
     det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
     disc = jnp.sqrt(jnp.maximum((J[0, 0] - J[1, 1]) ** 2 + 4.0 * J[0, 1] * J[1, 0], 0.0))
