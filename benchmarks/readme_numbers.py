@@ -187,6 +187,18 @@ def fits_dsmc(scene_prefix: str = "", mu=None) -> list[dict]:
             if r["scene"].startswith(scene_prefix) and (mu is None or r["mu"] == mu)]
 
 
+def fits_rows(engine: str, scene_prefix: str) -> list[dict]:
+    """Rows of fits/results.json for ``engine`` whose scene starts with ``scene_prefix``."""
+    return [r for r in load_json("fits/results.json")[engine]["rows"] if r["scene"].startswith(scene_prefix)]
+
+
+def fits_row(engine: str, scene: str, path: str = "fits/results.json") -> dict:
+    """The row of ``scene`` for ``engine`` in fits/results.json (or the old law's soft rows,
+    fits/results_cundall_strack.json, with engine None)."""
+    data = load_json(path)
+    return next(r for r in (data[engine] if engine else data)["rows"] if r["scene"] == scene)
+
+
 def ed_collective(field: str) -> tuple[float, float]:
     """min, max over N of ED's ``field`` / DSMC - 1 (benchmarks/ed/collective.json)."""
     vals = [r[field] - 1 for r in load_json("benchmarks/ed/collective.json")["ed"]]
@@ -335,6 +347,18 @@ NUMBERS = [
            lambda: 1 - fits_dsmc("paper-fig2-rtm1")[0]["late_T_tr_ratio"], lambda x: f"{100 * x:.0f}"),
     Number("Fitting, sweeps, notebooks, fits/", "the `coulomb` closure stays within {}% (rms log T_tr) of DSMC",
            lambda: max(r["coulomb_rms_log_T_tr"] for r in fits_dsmc() if r["mu"] != "inf"), pct(1)),
+    # the soft spheres (impulse_ratio law) against the event-driven gas and the old law (fits/)
+    Number("Fitting, sweeps, notebooks, fits/", "fit r_t^m = {} +- {} against the event-driven gas's {} +- {} "
+                                                "(late R sim/MF {} against {})",
+           lambda: (*(fits_row(e, "paper-fig2-rtm0.4")[k] for e in ("soft", "ed") for k in ("fitA_rtm", "fitA_se")),
+                    fits_row("soft", "paper-fig2-rtm0.4")["late_R_ratio"], fits_row("ed", "paper-fig2-rtm0.4")["late_R_ratio"]),
+           ".3f"),
+    Number("Fitting, sweeps, notebooks, fits/", "acted like a smaller friction (r_t^m = {} +- {}, late R sim/MF {})",
+           lambda: tuple(fits_row(None, "paper-fig2-rtm0.4", "fits/results_cundall_strack.json")[k]
+                         for k in ("fitA_rtm", "fitA_se", "late_R_ratio")), ".3f"),
+    Number("Fitting, sweeps, notebooks, fits/", "the global T_tr sits {}-{}% above the theory at mu = inf",
+           lambda: (min(r["late_T_tr_ratio"] for r in fits_rows("ed", "paper-fig1")) - 1,
+                    max(r["late_T_tr_ratio"] for r in fits_rows("ed", "paper-fig1")) - 1), pct(0)),
     # docs/physics.md: the same closure and DSMC figures
     Number("Closures", "at most {}% (T_tr) and {}% (R) with this closure, against {}% and {}% with the paper's",
            lambda: (closure_errors("coulomb", "max abs T_tr"), closure_errors("coulomb", "max abs R"),

@@ -88,7 +88,8 @@ def analyse_engine(engine_dir, log):
         row = dict(scene=d.name, N=scene.particles.N, rn=c.normal_restitution, rtm=c.max_tangential_restitution,
                    mu=c.friction, rt_true=_rt_avg(c.normal_restitution, c.max_tangential_restitution, c.friction))
         if engine_dir.name == "soft":
-            row["law"] = contact_law(read_run(d)[2])
+            meta = read_run(d)[2]
+            row["law"], row["code_commit"] = contact_law(meta), meta.get("code_commit")
         disc, _ = _discrepancy(run, scene)
         row.update(disc)
         a = F.fit(run, "rtm", "paper")
@@ -171,7 +172,7 @@ def report(runs_dir, out_dir, engines, log=print):
     """Fit the runs of ``engines`` in ``runs_dir``, merge them into ``out_dir``/results.json
     (rows of engines not refitted are kept from the file), draw the three figures from every
     engine's runs and write ``out_dir``/README.md."""
-    from paper_figures import write_all
+    from paper_figures import contact_law, write_all
     from roughgas.io import write_json_atomic, write_text_atomic
 
     runs_dir, out_dir = Path(runs_dir), Path(out_dir)
@@ -184,6 +185,10 @@ def report(runs_dir, out_dir, engines, log=print):
         log(f"[{engine}] fitting")
         rows, joint = analyse_engine(d, log)
         results[engine] = dict(rows=rows, joint=joint)
+    for r in results.get("soft", {}).get("rows", []):  # the law and code of each soft run, from its meta.json
+        if (runs_dir / "soft" / r["scene"] / "meta.json").is_file():
+            meta = json.loads((runs_dir / "soft" / r["scene"] / "meta.json").read_text())
+            r["law"], r["code_commit"] = contact_law(meta), meta.get("code_commit")
     write_json_atomic(out_dir / "results.json", {e: results[e] for e in ("soft", "dsmc", "ed") if e in results})
     write_all(runs_dir, out_dir, log)
     old_law = out_dir / OLD_LAW_FILE
@@ -223,9 +228,10 @@ def readme(results, previous=None):
         if engine == "soft":
             by_law = {}
             for r in rows:
-                by_law.setdefault(r.get("law") or "cundall_strack", []).append(r["scene"])
+                code = f", code of commit {r['code_commit']}" if r.get("code_commit") else ""
+                by_law.setdefault(f"`{r.get('law') or 'cundall_strack'}`{code}", []).append(r["scene"])
             parts.append("\nTangential contact law (`[collision] tangential_model`): " + "; ".join(
-                f"`{law}` ({'all runs' if len(v) == len(rows) else ', '.join(v)})" for law, v in sorted(by_law.items()))
+                f"{law} ({'all runs' if len(v) == len(rows) else ', '.join(v)})" for law, v in sorted(by_law.items()))
                 + ".\n\n")
         parts.append(_table(rows))
         if joint:
@@ -292,7 +298,8 @@ def findings(results, previous=None):
         if rows:
             dev = max(abs(r["fitA_rtm"] - r["rtm"]) for r in rows)
             rms = max(r["rms_log_T_tr"] for r in rows)
-            law = f", {_law_of(rows[0])} law" if engine == "soft" else ""
+            laws = sorted({_law_of(r) for r in rows})
+            law = f", {' and '.join(laws)} law{'s' if len(laws) > 1 else ''}" if engine == "soft" else ""
             out.append(f"* **Fig. 1, mu = inf ({name}, N = {rows[0]['N']}{law}):** the MF theory (constant r_t) describes "
                        f"every run: fitted r_t^m within {dev:.3f} of the input for all r_t^m, rms log T_tr discrepancy at "
                        f"the true parameters at most {rms:.3f}.\n")

@@ -96,6 +96,32 @@ def soft_batches(todo, batch, tn_spread=1.1):
     return [g["items"] for g in groups]
 
 
+def code_commit(repo=HERE.parent) -> str | None:
+    """The git commit of the code that runs (``<sha>-dirty`` when src/ has uncommitted changes),
+    recorded in each new run's meta.json as "code_commit": the package version does not change
+    when a contact law does. None outside a git checkout."""
+    import subprocess
+
+    try:
+        sha = subprocess.run(["git", "-C", str(repo), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "src"], capture_output=True,
+                               text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return sha + ("-dirty" if dirty else "")
+
+
+def _stamp(run_dir, commit):
+    import json
+
+    from roughgas.io import write_json_atomic
+
+    meta = json.loads((run_dir / "meta.json").read_text())
+    meta["code_commit"] = commit
+    write_json_atomic(run_dir / "meta.json", meta)
+
+
 def simulate(engines, N1, N, log=print, runs=RUNS, only=None, duration=None, N_dsmc=11025, batch=1):
     """Run every pending scene of every engine and write its run directory (resumable: finished
     runs are kept, an interrupted soft-sphere batch resumes from its checkpoint). Soft-sphere
@@ -108,6 +134,7 @@ def simulate(engines, N1, N, log=print, runs=RUNS, only=None, duration=None, N_d
     from roughgas.output import write_run
 
     names = paper_scenes() if only is None else [n for n in only if n in paper_scenes()]
+    commit = code_commit()
     for engine in engines:
         module = importlib.import_module({"soft": "roughgas.simulate", "dsmc": "roughgas.dsmc", "ed": "roughgas.ed"}[engine])
         todo, same = _pending(engine, names, N1, N, N_dsmc, duration, runs, log)
@@ -126,6 +153,7 @@ def simulate(engines, N1, N, log=print, runs=RUNS, only=None, duration=None, N_d
             for (name, scene), result in zip(group, results):
                 (runs / engine / name).mkdir(parents=True, exist_ok=True)
                 write_run(runs / engine / name, scene, result)
+                _stamp(runs / engine / name, commit)
             if ckpt is not None:
                 shutil.rmtree(ckpt, ignore_errors=True)
             log(f"[{engine}] {', '.join(n for n, _ in group)}: N = {scenes[0].particles.N}, "
