@@ -7,8 +7,8 @@ event counts with the thread's CPU time (``time.thread_time``: this shared 2-cor
 jobs, so CPU time is the fair measure; wall time is recorded too) and the load average.
 
 Where the time goes: the variants change the number of kicks (ed_kicks 0.25, 1, 4 per disc per
-mean free time) and of cell crossings (cell side 1.0 and 1.6 mean spacings) at a fixed number of
-collisions. Collisions and kicks each re-predict two discs over their 3 x 3 cells with a heap
+mean free time) and of cell crossings (the kernel's cells, of side sigma = 0.66 mean spacings at
+phi = 0.34, and cells of 1.0 and 1.6 mean spacings) at a fixed number of collisions. Collisions and kicks each re-predict two discs over their 3 x 3 cells with a heap
 update, a stale event one, a crossing searches 3 cells: a least-squares fit of the variants'
 median CPU times to c_full (2 C + 2 K + S) + c_cross X splits the time.
 
@@ -47,6 +47,7 @@ def steady_start(scene):
 
 
 def timed(plan, st, b, kicks, cell_side, duration):
+    """One run of ``duration`` from the state; cell_side in mean spacings (None: the kernel's cells)."""
     s = plan.scenes[b]
     pos, vel, w, age = (np.array(x[b]) for x in (st.pos, st.vel, st.w, st.age))
     counts = np.zeros(len(K.COUNT_NAMES), np.int64)
@@ -55,15 +56,17 @@ def timed(plan, st, b, kicks, cell_side, duration):
     kw = dict(box=plan.box, sigma=1.0, mass=1.0, q=0.4, r_n=s.collision.normal_restitution,
               rtm=s.collision.max_tangential_restitution, mu=s.collision.friction, tc=float(plan.tc[b]),
               xi0=s.driving.xi0, kick_rate=rate, base=ed._seed_base(s.protocol.seed), counter=int(st.counter[b]),
-              next_kick=0.0, local_cells=plan.local_cells, counts=counts, stats=stats,
-              cell_side=cell_side * plan.box / math.sqrt(s.particles.N))
+              next_kick=0.0, local_cells=plan.local_cells, counts=counts, stats=stats)
+    if cell_side is not None:
+        kw["cell_side"] = cell_side * plan.box / math.sqrt(s.particles.N)
     targets = np.arange(1, int(round(duration / 0.1)) + 1) * 0.1
     load = os.getloadavg()[0]
     w0, c0 = time.perf_counter(), time.thread_time()
     out, _, _ = K.advance(pos, vel, w, age, targets, **kw)
     cpu, wall = time.thread_time() - c0, time.perf_counter() - w0
     c = dict(zip(K.COUNT_NAMES, (int(x) for x in counts)))
-    return dict(kicks_per_mft=kicks, cell_side_spacings=cell_side, duration=duration, cpu_s=cpu, wall_s=wall,
+    side = K.cell_size(s.particles.N, plan.box, 1.0) if cell_side is None else kw["cell_side"]
+    return dict(kicks_per_mft=kicks, cell_side_spacings=side * math.sqrt(s.particles.N) / plan.box, duration=duration, cpu_s=cpu, wall_s=wall,
                 load1=load, T_tr=float(np.mean(out["T_tr"])), collisions_per_cpu_s=c["collisions"] / cpu,
                 collisions_per_wall_s=c["collisions"] / wall, **c)
 
@@ -76,9 +79,9 @@ def main():
     args = ap.parse_args()
     scene = load_scene("paper-fig2-rtm0.4")
     eng, plan, st = steady_start(scene)
-    timed(plan, st, 0, 1.0, 1.0, 0.5)  # warm (compiled already by steady_start)
+    timed(plan, st, 0, 1.0, None, 0.5)  # warm (compiled already by steady_start)
     runs = []
-    variants = [(1.0, 1.0), (0.25, 1.0), (4.0, 1.0), (1.0, 1.6), (1.0, 1.0)]
+    variants = [(1.0, None), (0.25, None), (4.0, None), (1.0, 1.0), (1.0, 1.6), (1.0, None)]
     for _ in range(args.repeats):
         for kicks, side in variants:
             r = timed(plan, st, 0, kicks, side, args.time)
@@ -96,7 +99,8 @@ def main():
     A = np.array([[2 * r["collisions"] + 2 * r["kicks"] + r["stale_events"], r["cell_crossings"]] for r, _ in med], float)
     y = np.array([c for _, c in med])
     cost, *_ = np.linalg.lstsq(A, y, rcond=None)
-    default = [r for r in runs if r["kicks_per_mft"] == 1.0 and r["cell_side_spacings"] == 1.0]
+    side0 = runs[0]["cell_side_spacings"]
+    default = [r for r in runs if r["kicks_per_mft"] == 1.0 and r["cell_side_spacings"] == side0]
     best = min(default, key=lambda r: r["cpu_s"])
     cpu = best["cpu_s"]
     share = {"collisions (2 full predictions each)": float(2 * cost[0] * best["collisions"] / cpu),

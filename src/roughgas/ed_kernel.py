@@ -64,9 +64,10 @@ __all__ = ["advance", "observe", "min_distance", "compiled_signatures", "COUNT_N
 #: overlap / sigma beyond which a collision counts as an overlap correction
 OVERLAP_TOL = 1e-9
 
-#: cell side in mean spacings n^(-1/2) (at least sigma): ~1 disc per cell balances the cost of
-#: cell crossings (rate ~ 1 / side) against the pairs a prediction tests (~ 9 n side^2)
-CELL_SIDE = 1.0
+#: cell side in mean spacings n^(-1/2) (at least sigma): the cost of cell crossings (rate ~ 1 / side)
+#: against the pairs a prediction tests (~ 9 n side^2); at phi = 0.34 the smallest cells (sigma,
+#: ~3.9 discs in a 3 x 3 neighbourhood instead of ~9.3) are the fastest (benchmarks/ed/README.md)
+CELL_SIDE = 0.65
 
 #: names of the int64 counters the kernel accumulates (``counts`` array)
 COUNT_NAMES = ("collisions", "cell_crossings", "kicks", "stale_events", "guarded_collisions",
@@ -105,6 +106,14 @@ def _cycles(typingctx):
 
 
 @njit(inline="always")
+def _place(heap, hkey, hpos, p, i, ki):
+    """Put disc i with key ki at node p."""
+    heap[p] = i
+    hkey[p] = ki
+    hpos[i] = p
+
+
+@njit(inline="always")
 def _sift_up(heap, hkey, hpos, p, i, ki):
     """Place disc i with key ki at node p or above it."""
     while p > 0:
@@ -116,9 +125,7 @@ def _sift_up(heap, hkey, hpos, p, i, ki):
         hkey[p] = hkey[parent]
         hpos[j] = p
         p = parent
-    heap[p] = i
-    hkey[p] = ki
-    hpos[i] = p
+    _place(heap, hkey, hpos, p, i, ki)
 
 
 @njit(inline="always")
@@ -143,9 +150,7 @@ def _sift_down(heap, hkey, hpos, p, i, ki):
         hkey[p] = kb
         hpos[j] = p
         p = best
-    heap[p] = i
-    hkey[p] = ki
-    hpos[i] = p
+    _place(heap, hkey, hpos, p, i, ki)
 
 
 @njit(inline="always")
@@ -163,9 +168,7 @@ def _heap_update(heap, hkey, hpos, key, i):
 def _heapify(heap, hkey, hpos, key):
     n = heap.shape[0]
     for i in range(n):
-        heap[i] = i
-        hkey[i] = key[i]
-        hpos[i] = i
+        _place(heap, hkey, hpos, i, i, key[i])
     for p in range((n - 2) // 4, -1, -1):
         _sift_down(heap, hkey, hpos, p, heap[p], hkey[p])
 
@@ -498,26 +501,26 @@ def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, o
 
 
 @njit(**_JIT)
-def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, cell_side, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
+def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, M, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
              base, counter, next_kick, lc, counts, stats, out_tr, out_rot, out_loc, out_coll, log, prof,
              zk, zw, zf, zr):
     """Advance one system through the target times ``targets`` (increasing, from t = 0 of the call).
 
     In place: pos (N, 2) in [0, L) at t = 0 -> at targets[-1]; vel, w; age (N,) time since each
-    disc's last collision (TC model; updated). counts (int64, COUNT_NAMES) and stats[0] (largest
-    overlap / sigma) accumulate; prof (int64 (len(PROFILE_NAMES), 2), or (0, 2): off) accumulates
+    disc's last collision (TC model; updated). M: cells per side (side L / M >= sigma). counts
+    (int64, COUNT_NAMES) and stats[0] (largest overlap / sigma) accumulate; prof (int64 (len(PROFILE_NAMES), 2), or (0, 2): off) accumulates
     cycles and events per event type. Returns (counter, time from targets[-1] to the next kick).
     """
     N = pos_io.shape[0]
-    M = int(math.floor(box / max(cell_side, sigma)))
     ell = box / M
     sig2 = sigma * sigma
     a = 0.5 * sigma
     inertia = q * m * a * a
     half = 0.5 * box
     # calendar state, rebuilt from the positions. Each disc's x, y, v_x, v_y and own time sit in
-    # one 40-byte row (a prediction reads them for ~4 neighbours: one cache line each instead of
-    # three; the kernel's working set exceeds the L2 cache at N ~ 1e4)
+    # one 40-byte row (a prediction reads them for ~4 neighbours. Measured: one 64-byte record per
+    # disc holding also its predicted collision and cell, one cache line instead of ~8 for the
+    # disc itself, ran no faster at N = 11025)
     rows = np.empty((N, 5))
     for p in range(N):
         rows[p, 0] = pos_io[p, 0]
@@ -813,7 +816,9 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     # cells are neighbours in memory (the 3 x 3 cells of a prediction: three runs of rows instead of
     # ~9 scattered cache lines). Kicks pick discs by label (inv: label -> sorted index), so the
     # trajectory does not depend on the order; the collision log reports labels.
-    M = int(math.floor(box / max(cell_side, sigma)))
+    M = int(math.floor(box / max(cell_side, sigma) + 1e-9))  # cell_size's L / M, to round-off
+    if box / M < sigma:
+        M -= 1
     ell = box / M
     g = np.clip(np.floor(pos / ell).astype(np.int64), 0, M - 1)
     order = np.argsort(g[:, 0] * M + g[:, 1], kind="stable")
@@ -822,7 +827,7 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     ps, vs, ws, ags = (np.ascontiguousarray(x[order]) for x in (pos, vel, w, age))
     n0 = int(counts[0])
     counter, nk = _advance(ps, vs, ws, ags, inv, np.ascontiguousarray(targets, np.float64), float(box), float(sigma),
-                           float(cell_side),
+                           M,
                            float(mass), float(q), float(r_n), float(rtm), float(mu), float(tc), float(xi0),
                            float(kick_rate), int(kick_mode), float(kick_dt), np.uint64(base), np.uint64(counter),
                            float(next_kick), int(local_cells), counts, stats, out["T_tr"], out["T_rot"],
