@@ -442,9 +442,10 @@ def _collision(i, j, t, pos, vel, w, tl, tlast, count, counts, stats, log, n_log
 
 
 @njit(**_JIT)
-def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, out_loc, k):
+def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, cell_of, out_tr, out_rot, out_loc, k):
     """T_tr = m <|v - V|^2>/2, T_rot = I <w^2>, and T_tr relative to the mean flow of an lc x lc
-    grid, m sum |v - u_cell|^2 / (2 (N - occupied cells)) (``roughgas.integrator.observables``)."""
+    grid, m sum |v - u_cell|^2 / (2 (N - occupied cells)) (``roughgas.integrator.observables``).
+    cell_of (N,) int32 scratch: each disc's grid cell, found once for both passes."""
     N = vel.shape[0]
     sx = 0.0
     sy = 0.0
@@ -470,6 +471,7 @@ def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, o
         gx = min(max(int(math.floor(x / side)), 0), lc - 1)
         gy = min(max(int(math.floor(y / side)), 0), lc - 1)
         c = gx * lc + gy
+        cell_of[p] = c
         cnt[c] += 1.0
         us[c, 0] += vx
         us[c, 1] += vy
@@ -483,14 +485,7 @@ def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, o
             us[c, 1] /= cnt[c]
     sl = 0.0
     for p in range(N):
-        dt = t - tl[p]
-        x = pos[p, 0] + vel[p, 0] * dt
-        y = pos[p, 1] + vel[p, 1] * dt
-        x -= box * math.floor(x / box)
-        y -= box * math.floor(y / box)
-        gx = min(max(int(math.floor(x / side)), 0), lc - 1)
-        gy = min(max(int(math.floor(y / side)), 0), lc - 1)
-        c = gx * lc + gy
+        c = cell_of[p]
         rx = vel[p, 0] - us[c, 0]
         ry = vel[p, 1] - us[c, 1]
         sl += rx * rx + ry * ry
@@ -550,6 +545,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, M, m, q, r_n, rtm
     hpos = np.empty(N, np.int32)
     cnt = np.empty(lc * lc)
     us = np.empty((lc * lc, 2))
+    cell_of = np.empty(N, np.int32)
     zbuf = np.empty((N, 2))
     for p in range(N):
         gx = min(max(int(math.floor(pos[p, 0] / ell)), 0), M - 1)
@@ -700,7 +696,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, M, m, q, r_n, rtm
         if on:
             c0 = _cycles()
         t = t_target
-        _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, out_tr, out_rot, out_loc, k)
+        _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, cell_of, out_tr, out_rot, out_loc, k)
         if on:
             prof[_P_SAMPLE, 0] += _cycles() - c0
             prof[_P_SAMPLE, 1] += 1
@@ -727,7 +723,8 @@ def observe(pos, vel, w, box, lc, m, inertia):
     N = pos.shape[0]
     tl = np.zeros(N)
     out = np.empty(3)
-    _sample(0.0, pos, vel, w, tl, box, lc, m, inertia, np.empty(lc * lc), np.empty((lc * lc, 2)), out[0:1], out[1:2],
+    _sample(0.0, pos, vel, w, tl, box, lc, m, inertia, np.empty(lc * lc), np.empty((lc * lc, 2)), np.empty(N, np.int32),
+            out[0:1], out[1:2],
             out[2:3], 0)
     return out[0], out[1], out[2]
 
