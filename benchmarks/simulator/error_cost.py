@@ -1,22 +1,39 @@
-"""Error against cost of the soft-sphere engine: contact duration and steps per contact.
+"""Speed against error of the soft-sphere engine, the error taken against the truth.
 
-Sweep the normal contact duration t_n as a fraction of the mean free time tau = 1 / omega
-(omega the Enskog collision frequency at the MF steady T_tr^eq) and the steps per contact
-t_n / dt. Each point is a vmap batch of B independent seeds of an N = 1000 gas at area fraction
-0.34 with the paper's r_n = 0.95, r_t^m = 0.4, mu = 0.5, started at the MF steady state
-(T_tr = T_tr^eq, spins at T_rot^eq, kept through the smooth elastic equilibration of 0.5), so
-the transient is short; driven for DURATION; the steady T_tr and R = T_rot / T_tr are the
-means over the last WINDOW = 80% of each run, and their errors the scatter of the B seed means
-(independent runs: sd / sqrt(B)). The error of each point is measured against the stiffest,
-finest point of the grid (smallest t_n / tau, most steps per contact). t_n / tau = 0.1 is not
-in the grid: the engine stops it (overlap 5.1% of the diameter > its 5% limit at this T). Cost: wall seconds
-(after compilation) per collision and per unit of simulated time of one N = 1000 system.
+The soft-sphere engine stands in for hard discs colliding by the three-parameter rule
+(r_n = 0.95, r_t^m = 0.4, mu = 0.5 here, the paper's Fig. 2 gas). Its numerics are the contact
+duration t_n and the steps per contact t_n / dt (defaults: t_n = min(0.02 / nu, 0.01 d sqrt(m/T))
+with nu the Enskog collision frequency at T_ref, 20 steps; ``roughgas.simulate``). This script
+sweeps both, as multiples of the default t_n, against two references of the same rule:
 
-    .venv/bin/python benchmarks/simulator/error_cost.py      # ~6 min on 2 idle cores
+* ``dilute``: phi = 0.05, against the project's DSMC (``roughgas.dsmc``, molecular chaos
+  holds there, so DSMC is the hard-sphere gas). N = 1000. Here the overlap bound 0.01 d sqrt(m/T) sets the
+  default t_n (~0.0024 mean free times), not the 0.02 mean free times. Each point is one vmapped
+  batch of SEEDS seeds; DSMC runs DSMC_SEEDS seeds of the same N, protocol and window. Errors:
+  the seed scatter of the window means (sd / sqrt(seeds)), combined with the reference's.
+* ``dense``: phi = 0.34, N = 11025 (paper-fig2-rtm0.4), against the event-driven engine
+  (``roughgas.ed``): the ED run of ``benchmarks/ed/collective.json`` (100 time units, last half;
+  a current ED run of the same scene checks it and times ED). One soft run per point, window the
+  last 80% of DURATION (+1 time unit of smooth elastic equilibration from the lattice), blocking
+  errors (``roughgas.output.measured_steady_state``). These runs are also the soft rows of
+  ``benchmarks/ed/vs_engines.py`` (it reads them from error_cost.json).
+
+Both start at the MF (coulomb closure) steady state (T_tr^eq, spins at T_rot^eq kept through the
+smooth equilibration). Cost: wall seconds after compilation per unit of simulated time (of one
+system) and per collision, with the load average recorded at every point; the map is only as
+good as this shared 2-core host (load varies while it runs; the ratios within one stage are the
+meaningful part). Each point is cached in error_cost.json with the hashes of the files that
+define the soft numerics (contact.py, integrator.py, multistep.py, simulate.py); a point whose
+hashes differ from the checkout is re-run, so the study re-runs only what a code change touches.
+
+    .venv/bin/python benchmarks/simulator/error_cost.py [dilute] [dense] [--table-only] [--force] [--reference]
+
+(--reference re-runs the references only; --force every point.) ~25 min at load 7.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import sys
@@ -26,121 +43,248 @@ import numpy as np
 
 from _common import HERE, machine, markdown_table, save
 
+from roughgas import dsmc, ed
 from roughgas import meanfield as mf
 from roughgas import simulate
 from roughgas.output import driven_meanfield_params, measured_steady_state
 from roughgas.scenes import load_scene
 
-N = 1000
-B = int(os.environ.get("EC_SEEDS", 8))
-DURATION = float(os.environ.get("EC_DURATION", 5.0))
-#: fraction of the run averaged: the start is already near the MF steady state (below)
-WINDOW = 0.8
-#: (t_n / tau, steps per contact); the last entry is the reference (stiffest, finest).
-GRID = [tuple(map(float, p.split(":"))) for p in os.environ.get(
-    "EC_GRID", "0.05:10,0.05:25,0.05:50,0.03:10,0.03:25,0.02:10,0.02:20,0.02:100,0.01:10,0.01:25,0.01:100,0.005:25,0.003:25").split(",")]
+REPO = HERE.parent.parent
+SEEDS = int(os.environ.get("EC_SEEDS", 4))
+DSMC_SEEDS = 16
+#: DSMC's kick saw-tooth fine enough not to move R (0.1 moved R by ~1.3% at mu = 0.5: tests)
+KICK_SAWTOOTH = 0.02
+#: N = 1000: the overlap-limited default t_n makes the dilute gas ~0.9 wall s per time unit of one
+#: system on this host (load 7), so 4 seeds x 40 time units (~7 t_c) is ~2.5 min a point
+DILUTE_N, DILUTE_DURATION = 1000, float(os.environ.get("EC_DILUTE_DURATION", 40.0))
+DENSE_DURATION = float(os.environ.get("EC_DENSE_DURATION", 25.0))
+DENSE_WINDOW = 0.8
+#: (multiple of the default t_n, steps per contact); (1, 20) is the default.
+GRIDS = {
+    "dilute": [(1.0, 20.0), (1.0, 10.0), (2.0, 20.0), (2.0, 10.0), (1.0, 40.0)],
+    "dense": [(1.0, 20.0), (1.0, 10.0), (2.0, 20.0), (2.0, 10.0), (0.5, 20.0)],
+}
+#: result name (error_cost.json/.md/.png); another name lets a second process add points without
+#: racing the first for the file (merge its rows afterwards)
+NAME = os.environ.get("EC_NAME", "error_cost")
+NUMERICS_FILES = ("contact.py", "integrator.py", "multistep.py", "simulate.py")
 
 
-def base_scene():
-    s = load_scene("paper-fig3-mu0.5").replace(**{"particles.N": N})
-    ss = mf.steady_state(driven_meanfield_params(s), "paper")
-    tau = 1.0 / float(ss.omega)
-    return s.replace(**{"protocol.initial_temperature": float(ss.T_tr_eq),
-                        "protocol.initial_spin_temperature": float(ss.T_rot_eq), "protocol.equilibration_time": 0.5,
-                        "protocol.duration": DURATION, "protocol.sample_interval": 0.05}), tau, ss
+def code_hashes() -> dict:
+    return {f: hashlib.sha1((REPO / "src" / "roughgas" / f).read_bytes()).hexdigest()[:12] for f in NUMERICS_FILES}
 
 
-def point(scene, tau, ratio, spc) -> dict:
-    scenes = [scene.replace(**{"numerics.contact_time": ratio * tau, "numerics.steps_per_contact": spc,
-                               "protocol.seed": 100 + k}) for k in range(B)]
-    t0 = time.perf_counter()
-    runs = simulate.run_batch(scenes)
-    wall = time.perf_counter() - t0
-    compile_s = runs[0].info.get("compile_s", 0.0)
-    steady = [measured_steady_state(r, WINDOW, N=N) for r in runs]
-    T = np.array([s["T_tr"] for s in steady])
-    R = np.array([s["R"] for s in steady])
-    coll = sum(float(np.asarray(r.collisions)[-1]) for r in runs)  # collisions since t = 0, all seeds
+def mf_start(scene):
+    ss = mf.steady_state(driven_meanfield_params(scene), "coulomb")
+    return scene.replace(**{"protocol.initial_temperature": float(ss.T_tr_eq),
+                            "protocol.initial_spin_temperature": float(ss.T_rot_eq)}), ss
+
+
+def dilute_scene():
+    base = load_scene("paper-fig2-rtm0.4").replace(**{"particles.N": DILUTE_N, "particles.area_fraction": 0.05})
+    s, ss = mf_start(base)
+    t_skip = 1.2 * float(ss.t_c)  # the MF relaxation time; spins start at T_rot^eq already
+    return s.replace(**{"protocol.equilibration_time": 0.5, "protocol.duration": DILUTE_DURATION,
+                        "protocol.sample_interval": 0.25}), ss, t_skip
+
+
+def dense_scene():
+    s, ss = mf_start(load_scene("paper-fig2-rtm0.4"))
+    return s.replace(**{"protocol.equilibration_time": 1.0, "protocol.duration": DENSE_DURATION,
+                        "protocol.sample_interval": 0.1}), ss
+
+
+def window_means(r, t_skip):
+    keep = np.asarray(r.t) >= t_skip
+    t_tr, t_rot = np.asarray(r.T_tr)[keep], np.asarray(r.T_rot)[keep]
+    return float(t_tr.mean()), float(t_rot.mean()), float(t_rot.mean() / t_tr.mean())
+
+
+def seed_stats(runs, t_skip) -> dict:
+    m = np.array([window_means(r, t_skip) for r in runs])
+    mean, err = m.mean(axis=0), m.std(axis=0, ddof=1) / np.sqrt(len(runs))
+    return {k: float(v) for k, v in zip(("T_tr", "T_rot", "R"), mean)} | {
+        f"{k}_err": float(v) for k, v in zip(("T_tr", "T_rot", "R"), err)}
+
+
+def cost(runs, scene, wall, compile_s) -> dict:
     run_s = max(wall - compile_s, 1e-9)
-    simulated = B * (scene.protocol.equilibration_time + scene.protocol.duration)
-    return dict(t_n_over_tau=ratio, steps_per_contact=spc, dt=runs[0].info["dt"], t_n=runs[0].info["t_n"],
-                T_tr=float(T.mean()), T_tr_err=float(T.std(ddof=1) / np.sqrt(B)),
-                R=float(R.mean()), R_err=float(R.std(ddof=1) / np.sqrt(B)),
-                collision_frequency=float(np.mean([s.get("collision_frequency", np.nan) for s in steady])),
-                wall_s=wall, compile_s=compile_s,
-                s_per_collision=run_s * scene.protocol.duration / (scene.protocol.equilibration_time + scene.protocol.duration) / coll,
-                s_per_time=run_s / simulated,
-                particle_steps_per_s=runs[0].info.get("particle_steps_per_s"),
-                steps=runs[0].info["steps"] + runs[0].info["equilibration_steps"], collisions=coll)
+    p = scene.protocol
+    simulated = p.equilibration_time + p.duration
+    coll = sum(float(np.asarray(r.collisions)[-1]) for r in runs)  # since t = 0, all seeds
+    return dict(wall_s=wall, compile_s=compile_s, s_per_time=run_s / (len(runs) * simulated),
+                s_per_collision=run_s * p.duration / simulated / max(coll, 1.0), collisions=coll,
+                load1=os.getloadavg()[0])
 
 
-def derived(rows: list[dict], scene) -> dict:
-    """Errors against the last row (the reference), nu / nu_Enskog, linear fits in t_n / tau."""
-    ref = rows[-1]
-    params = driven_meanfield_params(scene)
+def reference_dilute(scene, t_skip) -> dict:
+    reps = [scene.replace(**{"protocol.seed": 1000 + j}) for j in range(DSMC_SEEDS)]
+    t0 = time.perf_counter()
+    runs = dsmc.run_batch(reps, kick_sawtooth=KICK_SAWTOOTH)
+    wall = time.perf_counter() - t0
+    out = dict(engine="dsmc (sequential)", seeds=DSMC_SEEDS, kick_sawtooth=KICK_SAWTOOTH, **seed_stats(runs, t_skip))
+    out.update(cost(runs, scene, wall, sum(r.info.get("compile_s", 0.0) for r in runs) / len(runs)))
+    out["s_per_time"] = (wall - out["compile_s"]) / (DSMC_SEEDS * (scene.protocol.equilibration_time + scene.protocol.duration))
+    return out
+
+
+def reference_dense() -> dict:
+    """The ED run of collective.json (reused: same scene and seed) and a current run (wall time, check)."""
+    coll = json.loads((REPO / "benchmarks" / "ed" / "collective.json").read_text())
+    ref = next(r for r in coll["ed"] if r["N"] == 11025)
+    scene = load_scene(coll["scene"]).replace(**{"protocol.duration": coll["duration"]})
+    t0 = time.perf_counter()
+    r = ed.run(scene)
+    wall = time.perf_counter() - t0
+    s = measured_steady_state(r)
+    simulated = scene.protocol.equilibration_time + scene.protocol.duration
+    out = dict(engine="ed", source="benchmarks/ed/collective.json (N = 11025, last half of 100 time units)",
+               source_commit=coll["machine"].get("commit"), T_tr=ref["T_tr"], T_tr_err=ref["T_tr_err"],
+               R=ref["R"], R_err=ref["R_err"], T_rot=ref["R"] * ref["T_tr"],
+               # T_rot's error from those of T_tr and R as if independent (collective.json has no T_rot_err;
+               # replaced below by the current run's blocking error when it is the same trajectory)
+               T_rot_err=ref["R"] * ref["T_tr"] * float(np.hypot(ref["T_tr_err"] / ref["T_tr"], ref["R_err"] / ref["R"])),
+               current=dict(T_tr=s["T_tr"], T_tr_err=s["T_tr_err"], T_rot=s["T_rot"], T_rot_err=s["T_rot_err"],
+                            R=s["R"], R_err=s["R_err"], collision_frequency=s.get("collision_frequency"), wall_s=wall, compile_s=r.info.get("compile_s", 0.0),
+                            collisions_per_s=r.info.get("collisions_per_s"), load1=os.getloadavg()[0],
+                            s_per_time=(wall - r.info.get("compile_s", 0.0)) / simulated, simulated=simulated,
+                            commit=machine().get("commit")))
+    out["current"]["same_trajectory"] = bool(abs(s["T_tr"] - ref["T_tr"]) < 1e-9 * ref["T_tr"])
+    if out["current"]["same_trajectory"]:  # then its blocking error of T_rot is the reference's
+        out["T_rot_err"] = s["T_rot_err"]
+    out["s_per_time"] = out["current"]["s_per_time"]
+    return out
+
+
+def soft_point(stage, scene, mult, spc, t_skip) -> dict:
+    t_n0 = simulate.default_contact_time(scene)
+    over = {"numerics.contact_time": mult * t_n0, "numerics.steps_per_contact": spc}
+    t0 = time.perf_counter()
+    if stage == "dilute":
+        runs = simulate.run_batch([scene.replace(**over, **{"protocol.seed": 100 + k}) for k in range(SEEDS)])
+        wall = time.perf_counter() - t0
+        stats = seed_stats(runs, t_skip)
+    else:
+        runs = [simulate.run(scene.replace(**over))]
+        wall = time.perf_counter() - t0
+        s = measured_steady_state(runs[0], DENSE_WINDOW)
+        stats = {k: s[k] for k in ("T_tr", "T_tr_err", "T_rot", "T_rot_err", "R", "R_err")}
+        stats.update(T_tr_local=s.get("T_tr_local"), T_tr_local_err=s.get("T_tr_local_err"),
+                     reliable=s["reliable"], collision_frequency=s.get("collision_frequency"))
+    info = runs[0].info
+    row = dict(t_n_multiple=mult, steps_per_contact=spc, t_n=info["t_n"], dt=info["dt"], seeds=len(runs),
+               window_fallbacks=info.get("window_fallbacks"), tangential_model=info.get("tangential_model"),
+               hashes=code_hashes(), **stats)
+    row.update(cost(runs, scene, wall, info.get("compile_s", 0.0)))
+    return row
+
+
+def derived(rows, ref, tau) -> None:
     for r in rows:
-        r["err_T_tr"] = r["T_tr"] / ref["T_tr"] - 1.0
-        r["err_T_tr_sigma"] = float(np.hypot(r["T_tr_err"], ref["T_tr_err"]) / ref["T_tr"])
-        r["err_R"] = r["R"] / ref["R"] - 1.0
-        r["err_R_sigma"] = float(np.hypot(r["R_err"], ref["R_err"]) / ref["R"])
-        r["nu_over_enskog"] = r["collision_frequency"] / float(mf.collision_frequency(params, r["T_tr"]))
-    finest = {}
-    for r in rows:
-        if r["t_n_over_tau"] not in finest or r["steps_per_contact"] > finest[r["t_n_over_tau"]]["steps_per_contact"]:
-            finest[r["t_n_over_tau"]] = r
-    x = np.array(sorted(finest))
-    fit = {}
-    for key in ("T_tr", "R", "nu_over_enskog"):
-        y = np.array([finest[v][key] for v in x])
-        err = np.array([finest[v].get(key + "_err", 1.0) for v in x])
-        slope, icpt = np.polyfit(x, y, 1, w=1.0 / err)
-        fit[key] = dict(intercept=float(icpt), slope_per_unit_ratio=float(slope), relative_slope=float(slope / icpt))
-    return fit
+        if "failed" in r:
+            continue
+        r["t_n_over_tau"] = r["t_n"] / tau
+        nu_ref = ref.get("current", {}).get("collision_frequency")
+        if nu_ref and r.get("collision_frequency"):  # dense: soft against ED, both measured over their windows
+            r["nu_over_ed"] = r["collision_frequency"] / nu_ref
+        for k in ("T_tr", "T_rot", "R"):
+            r[f"err_{k}"] = r[k] / ref[k] - 1.0
+            r[f"err_{k}_sigma"] = float(np.hypot(r[f"{k}_err"] / ref[k], ref[f"{k}_err"] * r[k] / ref[k] ** 2))
 
 
-def tabulate(rows, fit, tau, ss) -> str:
-    ref = rows[-1]
-    table = (f"N = {N}, phi = 0.34, r_n = 0.95, r_t^m = 0.4, mu = 0.5, {B} seeds x {DURATION:g} time units per point "
-             f"(+0.5 equilibration); tau = 1/omega = {tau:.4g} at MF T_tr^eq = {float(ss['T_tr_eq']):.4g}. Reference: "
-             f"t_n/tau = {ref['t_n_over_tau']:g}, {ref['steps_per_contact']:g} steps per contact. Errors are relative "
-             f"to the reference, +- one standard deviation (seed scatter of both).\n\n")
-    table += markdown_table(rows, [
-        ("t_n_over_tau", "t_n/tau"), ("steps_per_contact", "t_n/dt"), ("dt", "dt"), ("T_tr", "T_tr"), ("T_tr_err", "+-"),
-        ("err_T_tr", "T_tr rel. err"), ("err_T_tr_sigma", "+-"), ("R", "R"), ("err_R", "R rel. err"), ("err_R_sigma", "+-"),
-        ("nu_over_enskog", "nu / nu_Enskog"), ("s_per_collision", "wall s / collision"), ("s_per_time", "wall s / time unit"),
-        ("particle_steps_per_s", "p-steps/s")])
-    table += (f"\nLinear fits over t_n/tau at the finest steps per contact of each t_n: T_tr(0) = {fit['T_tr']['intercept']:.4g} "
-              f"(relative slope {fit['T_tr']['relative_slope']:.3g} per unit t_n/tau); R(0) = {fit['R']['intercept']:.4g} "
-              f"(relative slope {fit['R']['relative_slope']:.3g}); nu/nu_Enskog(0) = {fit['nu_over_enskog']['intercept']:.4g} "
-              f"(slope {fit['nu_over_enskog']['slope_per_unit_ratio']:.3g}). MF (paper closure): T_tr^eq = "
-              f"{float(ss['T_tr_eq']):.4g}, R = {float(ss['R']):.4g}. Costs are wall seconds after compilation "
-              f"(per collision: of all {B} seeds; per time unit: of one N = {N} system); the cheapest points "
-              f"carry the per-run host cost (set-up, sampling), and at this machine's load the particle-steps/s "
-              f"of the engine varied by 2x between points.\n")
-    return table
+def run_stage(stage, data, force) -> None:
+    st = data.setdefault(stage, {})
+    if stage == "dilute":
+        scene, ss, t_skip = dilute_scene()
+    else:
+        (scene, ss), t_skip = dense_scene(), None
+    st.update(theory=ss.as_dict(), tau=1.0 / float(ss.omega), t_skip=t_skip, default_t_n=simulate.default_contact_time(scene),
+              N=scene.particles.N, area_fraction=scene.particles.area_fraction, duration=scene.protocol.duration,
+              equilibration=scene.protocol.equilibration_time)
+    if force or "--reference" in sys.argv or "reference" not in st:
+        st["reference"] = reference_dilute(scene, t_skip) if stage == "dilute" else reference_dense()
+        print(stage, "reference", json.dumps(st["reference"]), flush=True)
+        save_all(data)
+    old = {(r["t_n_multiple"], r["steps_per_contact"]): r for r in st.get("rows", [])}
+    rows, now = [], code_hashes()
+    for mult, spc in GRIDS[stage]:
+        r = old.get((mult, spc))
+        if force or r is None or r.get("hashes") != now:
+            try:
+                r = soft_point(stage, scene, mult, spc, t_skip)
+            except simulate.SimulationError as e:  # e.g. the overlap guard: part of the map
+                r = dict(t_n_multiple=mult, steps_per_contact=spc, failed=str(e), hashes=now)
+            print(stage, json.dumps(r), flush=True)
+        rows.append(r)
+        done = {(q["t_n_multiple"], q["steps_per_contact"]) for q in rows}
+        st["rows"] = rows + [x for k, x in old.items() if k not in done]  # keep cached points not yet revisited
+        save_all(data)
+    st["rows"] = rows
+
+
+def save_all(data) -> None:
+    from roughgas.io import write_json_atomic
+
+    write_json_atomic(HERE / f"{NAME}.json", data)
+
+
+COLUMNS = [("t_n_multiple", "t_n / default"), ("t_n_over_tau", "t_n/tau"), ("steps_per_contact", "t_n/dt"),
+           ("window_fallbacks", "window redos"), ("nu_over_ed", "nu / nu_ED"),
+           ("s_per_time", "wall s / time unit"), ("s_per_collision", "wall s / collision"), ("load1", "load"),
+           ("T_tr", "T_tr"), ("err_T_tr", "T_tr err"), ("err_T_tr_sigma", "+-"), ("err_T_rot", "T_rot err"),
+           ("err_T_rot_sigma", "+-"), ("R", "R"), ("err_R", "R err"), ("err_R_sigma", "+-")]
+
+
+def tabulate(data) -> str:
+    out = []
+    for stage, title in (("dilute", "phi = 0.05 against DSMC"), ("dense", "phi = 0.34 against ED")):
+        st = data.get(stage)
+        if not st or not st.get("rows"):
+            continue
+        ref = st["reference"]
+        if stage == "dense" and ref["current"]["same_trajectory"]:  # (cached before reference_dense did this)
+            ref["T_rot_err"] = ref["current"]["T_rot_err"]
+        derived(st["rows"], ref, st["tau"])
+        if stage == "dilute":
+            how = (f"N = {st['N']}, {st['rows'][0]['seeds']} seeds x {st['duration']:g} time units per point "
+                   f"(+{st['equilibration']:g} smooth equilibration), window t > {st['t_skip']:.3g}; reference DSMC "
+                   f"(sequential, kick saw-tooth {ref['kick_sawtooth']}), {ref['seeds']} seeds of the same N and window: "
+                   f"T_tr = {ref['T_tr']:.4f} +- {ref['T_tr_err']:.4f}, T_rot = {ref['T_rot']:.4f} +- {ref['T_rot_err']:.4f}, "
+                   f"R = {ref['R']:.4f} +- {ref['R_err']:.4f} (DSMC {ref['s_per_time']:.3g} wall s per time unit of one system). "
+                   f"Errors: seed scatter of both.")
+        else:
+            cur = ref["current"]
+            how = (f"N = {st['N']}, one run of {st['duration']:g} time units per point (+{st['equilibration']:g} smooth "
+                   f"equilibration from the lattice), window the last {DENSE_WINDOW:.0%}, blocking errors; reference ED "
+                   f"({ref['source']}): T_tr = {ref['T_tr']:.4f} +- {ref['T_tr_err']:.4f}, R = {ref['R']:.4f} +- "
+                   f"{ref['R_err']:.4f}; the current ED run of that scene gives T_tr = {cur['T_tr']:.4f} +- "
+                   f"{cur['T_tr_err']:.4f}, R = {cur['R']:.4f} +- {cur['R_err']:.4f} "
+                   f"({'the same trajectory' if cur['same_trajectory'] else 'another trajectory of the same scene'}) at "
+                   f"{cur['s_per_time']:.3g} wall s per time unit (load {cur['load1']:.1f}).")
+        out.append(f"### {title}\n\n{how} tau = 1/nu_Enskog at the MF T_tr^eq = {st['tau']:.4g}; default t_n = "
+                   f"{st['default_t_n']:.4g} = {st['default_t_n'] / st['tau']:.3g} tau.\n\n"
+                   + markdown_table([r for r in st["rows"] if "failed" not in r], COLUMNS)
+                   + "".join(f"\nt_n x {r['t_n_multiple']:g}, {r['steps_per_contact']:g} steps per contact: stopped ({r['failed']})\n"
+                             for r in st["rows"] if "failed" in r))
+    return "\n".join(out)
 
 
 def main() -> None:
-    scene, tau, ss = base_scene()
-    if "--table-only" in sys.argv:  # re-derive table and plot from error_cost.json
-        data = json.load(open(HERE / "error_cost.json"))
-        rows = data["rows"]
-    else:
-        data = dict(machine=machine(), N=N, seeds=B, duration=DURATION)
-        rows = []
-        for ratio, spc in GRID:
-            row = point(scene, tau, ratio, spc)
-            rows.append(row)
-            print(json.dumps(row), flush=True)
-    fit = derived(rows, scene)
-    data.update(rows=rows, fit=fit, tau=tau, theory=ss.as_dict())
-    table = tabulate(rows, fit, tau, data["theory"])
-    save("error_cost", data, table)
-    plot(rows)
+    path = HERE / f"{NAME}.json"
+    data = json.loads(path.read_text()) if path.exists() else {}
+    if data.get("format") != 2:  # the previous study (error against the stiffest soft run) is replaced
+        data = {"format": 2}
+    stages = [a for a in sys.argv[1:] if a in GRIDS] or ([] if "--table-only" in sys.argv else list(GRIDS))
+    data["machine"] = machine()
+    for stage in stages:
+        run_stage(stage, data, "--force" in sys.argv)
+    table = tabulate(data)
+    save(NAME, data, table)
+    plot(data)
     print(table)
 
 
-def plot(rows) -> None:
+def plot(data) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -148,30 +292,30 @@ def plot(rows) -> None:
 
     from roughgas.plotting import save_and_close
 
-    fig, axes = plt.subplots(1, 4, figsize=(18, 4), constrained_layout=True)
-    for spc in sorted({r["steps_per_contact"] for r in rows}):
-        sel = [r for r in rows if r["steps_per_contact"] == spc]
-        x = [r["t_n_over_tau"] for r in sel]
-        for ax, key in zip(axes[:2], ("T_tr", "R")):
-            ax.errorbar(x, [r["err_" + key] for r in sel], yerr=[r[f"err_{key}_sigma"] for r in sel], marker="o",
-                        capsize=3, label=f"t_n/dt = {spc:g}")
-        axes[2].plot(x, [r["nu_over_enskog"] for r in sel], "o-", label=f"t_n/dt = {spc:g}")
-        axes[3].loglog(x, [r["s_per_collision"] for r in sel], "o-", label=f"t_n/dt = {spc:g}")
-    for ax, key in zip(axes[:2], ("T_tr", "R = T_rot/T_tr")):
-        ax.set_ylabel(f"relative error of steady {key}")
-        ax.axhline(0, color="0.5", lw=0.8)
-    axes[2].set_ylabel("collision frequency / Enskog nu")
-    axes[2].axhline(1, color="0.5", lw=0.8)
-    axes[3].set_ylabel("wall s per collision (after compile)")
-    ratios = sorted({r["t_n_over_tau"] for r in rows})
-    for ax in axes:
-        ax.set_xscale("log")
-        ax.set_xticks(ratios, [f"{v:g}" for v in ratios], fontsize=8)
-        ax.xaxis.set_minor_formatter(plt.NullFormatter())
-        ax.set_xlabel("t_n / tau (mean free time)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    save_and_close(fig, HERE / "error_cost.png", dpi=100)
+    stages = [s for s in ("dilute", "dense") if data.get(s, {}).get("rows")]
+    if not stages:
+        return
+    fig, axes = plt.subplots(len(stages), 3, figsize=(15, 4 * len(stages)), constrained_layout=True, squeeze=False)
+    for row_axes, stage in zip(axes, stages):
+        st = data[stage]
+        ref = "DSMC, phi = 0.05" if stage == "dilute" else "ED, phi = 0.34"
+        for ax, key in zip(row_axes, ("T_tr", "T_rot", "R")):
+            for spc in sorted({r["steps_per_contact"] for r in st["rows"]}):
+                sel = sorted((r for r in st["rows"] if r["steps_per_contact"] == spc and "failed" not in r),
+                             key=lambda r: r["s_per_time"])
+                ax.errorbar([r["s_per_time"] for r in sel], [100 * r[f"err_{key}"] for r in sel],
+                            yerr=[100 * r[f"err_{key}_sigma"] for r in sel], marker="o", capsize=3,
+                            label=f"{spc:g} steps per contact")
+                for r in sel:
+                    ax.annotate(f"t_n x{r['t_n_multiple']:g}", (r["s_per_time"], 100 * r[f"err_{key}"]), fontsize=7,
+                                xytext=(3, 3), textcoords="offset points")
+            ax.axhline(0, color="0.5", lw=0.8)
+            ax.set_xscale("log")
+            ax.set_xlabel("wall s per unit of simulated time (one system, after compile)")
+            ax.set_ylabel(f"{key} error against {ref} [%]")
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+    save_and_close(fig, HERE / f"{NAME}.png", dpi=100)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,10 @@ Same N = 11025, area fraction 0.34, contact law (k_n, gamma_n, k_t, mu), time st
 amplitude and protocol (lattice start, elastic smooth equilibration, then driving at t = 0);
 LAMMPS runs serially on one thread (``lammps_gas.py``, mapping documented there). Measured:
 particle-steps per second of each in the same invocation, and the steady T_tr, T_rot, R over
-the second half of the run with blocking errors. Both start at the MF steady temperatures
+the second half of the run with blocking errors. The like-for-like rows run roughgas with
+``collision.tangential_model = "cundall_strack"`` (the spring LAMMPS's ``tangential linear_history``
+also integrates); a second row per scene times the engine's default law (``impulse_ratio``, windowed)
+against the same LAMMPS run, in the same invocation. Both start at the MF steady temperatures
 (T_tr^eq, and spins at T_rot^eq kept through the smooth equilibration) so that a run of
 DURATION = 4 (about 4 relaxation times t_c) is steady over its second half. Also one binary collision in LAMMPS with the
 engine's parameters (r_n, sticking r_t against their targets).
@@ -41,6 +44,10 @@ EQUILIBRATION = 1.0
 #: mapped exactly: LAMMPS caps at xmu <= 1e4, which is 0 while the clipped F_n is 0); smooth
 #: (k_t = 0) checks the normal law and the driving alone.
 SCENES = os.environ.get("PEER_SCENES", "paper-fig3-mu0.5,paper-fig1-rtm-1").split(",")
+#: timing rounds per scene: round 1 is the runs whose steady states are reported; each further
+#: round re-times windowed spring, LAMMPS and impulse_ratio back to back (compiled once), so that
+#: a shared host's changing load shows up as a spread of the per-round ratios, not as one number
+ROUNDS = int(os.environ.get("PEER_ROUNDS", 2))
 
 
 def lammps(cfg: dict) -> dict:
@@ -106,7 +113,7 @@ def engine_binary(law: ContactLaw, dt: float) -> dict:
 
 def main() -> None:
     facts = machine()
-    rows, runs = [], {}
+    rows, imp_rows, runs = [], [], {}
     for name in SCENES:
         scene = load_scene(name)
         ss = mf.steady_state(driven_meanfield_params(scene), "paper")
@@ -115,11 +122,13 @@ def main() -> None:
                                  "protocol.initial_temperature": float(ss.T_tr_eq),
                                  "protocol.initial_spin_temperature": float(ss.T_rot_eq)})
         runs_ours, walls = {}, {}
-        for stepping in ("uniform", "windowed"):
+        for label, stepping, model in (("uniform", "uniform", "cundall_strack"), ("windowed", "windowed", "cundall_strack"),
+                                       ("impulse_ratio", "windowed", "impulse_ratio")):
             t0 = time.perf_counter()
-            runs_ours[stepping] = simulate.run(scene.replace(**{"numerics.stepping": stepping}))
-            walls[stepping] = time.perf_counter() - t0
-        ours, uni = runs_ours["windowed"], runs_ours["uniform"]
+            runs_ours[label] = simulate.run(scene.replace(**{"numerics.stepping": stepping,
+                                                             "collision.tangential_model": model}))
+            walls[label] = time.perf_counter() - t0
+        ours, uni, imp = runs_ours["windowed"], runs_ours["uniform"], runs_ours["impulse_ratio"]
         info = ours.info
         cfg = lammps_config(scene, info, "gas")
         lam = lammps(cfg)
@@ -128,19 +137,33 @@ def main() -> None:
         s_ours = measured_steady_state(ours)
         s_uni = measured_steady_state(uni)
         s_lam = measured_steady_state(lam_res)
+        s_imp = measured_steady_state(imp)
         diff = s_ours["T_tr"] - s_lam["T_tr"]
         diff_err = float(np.hypot(s_ours["T_tr_err"], s_lam["T_tr_err"]))
         n, dt = scene.particles.N, info["dt"]
         # wall seconds per unit of simulated time: N particle-steps per step, 1/dt steps per time unit
         per_time = {k: n / (psps * dt) for k, psps in (("uniform", uni.info["particle_steps_per_s"]),
                                                         ("windowed", info["particle_steps_per_s"]),
+                                                        ("impulse_ratio", imp.info["particle_steps_per_s"]),
                                                         ("lammps", lam["particle_steps_per_s"]))}
+        assert imp.info["dt"] == dt, "both laws must run at the same dt for the per-time ratio"
+        rounds = [dict(per_time, load1=os.getloadavg()[0])]
+        for _ in range(ROUNDS - 1):
+            t_w = simulate.run(scene.replace(**{"collision.tangential_model": "cundall_strack"})).info
+            t_l = lammps(cfg)
+            t_i = simulate.run(scene.replace(**{"collision.tangential_model": "impulse_ratio"})).info
+            rounds.append(dict(windowed=n / (t_w["particle_steps_per_s"] * dt), lammps=n / (t_l["particle_steps_per_s"] * dt),
+                               impulse_ratio=n / (t_i["particle_steps_per_s"] * dt), load1=os.getloadavg()[0]))
+            print("round", json.dumps(rounds[-1]), flush=True)
+        ratio_w = [r["lammps"] / r["windowed"] for r in rounds]
+        ratio_i = [r["lammps"] / r["impulse_ratio"] for r in rounds]
+        per_time = {k: float(np.median([r[k] for r in rounds])) if k != "uniform" else v for k, v in per_time.items()}
         row = dict(
             scene=name, N=n, dt=dt, t_n=info["t_n"], kick_interval=cfg["kick_interval"],
             uniform_psps=uni.info["particle_steps_per_s"], ours_psps=info["particle_steps_per_s"],
             lammps_psps=lam["particle_steps_per_s"],
             ratio_per_step=uni.info["particle_steps_per_s"] / lam["particle_steps_per_s"],
-            ratio=info["particle_steps_per_s"] / lam["particle_steps_per_s"],
+            ratio=float(np.median(ratio_w)), ratio_rounds=ratio_w, timing_rounds=rounds,
             s_per_time_uniform=per_time["uniform"], s_per_time_windowed=per_time["windowed"],
             s_per_time_lammps=per_time["lammps"],
             window_fallbacks=info["window_fallbacks"],
@@ -149,11 +172,25 @@ def main() -> None:
             rel_diff=diff / s_lam["T_tr"], diff_sigma=diff / diff_err if diff_err > 0 else float("nan"),
             R_ours=s_ours["R"], R_ours_err=s_ours["R_err"], R_uniform=s_uni["R"], R_lammps=s_lam["R"], R_lammps_err=s_lam["R_err"],
             ours_wall_s=walls["windowed"], uniform_wall_s=walls["uniform"], ours_compile_s=info.get("compile_s"),
-            lammps_run_s=lam["run_s"],
+            lammps_run_s=lam["run_s"], load1=os.getloadavg()[0],
         )
         rows.append(row)
+        # the default law (impulse_ratio, windowed) against the same LAMMPS run (spring)
+        imp_rows.append(dict(
+            scene=name, N=n, dt=dt, law="impulse_ratio (windowed) vs LAMMPS spring",
+            ours_psps=imp.info["particle_steps_per_s"], lammps_psps=lam["particle_steps_per_s"],
+            s_per_time_lammps=per_time["lammps"], s_per_time_impulse_ratio=per_time["impulse_ratio"],
+            s_per_time_windowed_spring=per_time["windowed"],
+            ratio=float(np.median(ratio_i)), ratio_rounds=ratio_i,
+            impulse_over_spring=per_time["impulse_ratio"] / per_time["windowed"],
+            window_fallbacks=imp.info["window_fallbacks"], T_ours=s_imp["T_tr"], T_ours_err=s_imp["T_tr_err"],
+            R_ours=s_imp["R"], R_ours_err=s_imp["R_err"], ours_wall_s=walls["impulse_ratio"],
+            ours_compile_s=imp.info.get("compile_s"), load1=os.getloadavg()[0]))
+        print(json.dumps(imp_rows[-1]), flush=True)
         runs[name] = dict(ours=dict(t=ours.t.tolist(), T_tr=np.asarray(ours.T_tr).tolist(), T_rot=np.asarray(ours.T_rot).tolist()),
                           uniform=dict(t=uni.t.tolist(), T_tr=np.asarray(uni.T_tr).tolist(), T_rot=np.asarray(uni.T_rot).tolist()),
+                          impulse_ratio=dict(t=imp.t.tolist(), T_tr=np.asarray(imp.T_tr).tolist(),
+                                             T_rot=np.asarray(imp.T_rot).tolist()), steady_impulse_ratio=s_imp,
                           lammps=dict(t=lam["t"], T_tr=lam["T_tr"], T_rot=lam["T_rot"]), steady_ours=s_ours,
                           steady_uniform=s_uni, steady_lammps=s_lam, lammps_version=lam["lammps_version"])
         print(json.dumps(row), flush=True)
@@ -173,14 +210,27 @@ def main() -> None:
     agree = [("scene", "scene"), ("T_ours", "T_tr windowed"), ("T_ours_err", "+-"), ("T_uniform", "T_tr uniform"),
              ("T_uniform_err", "+-"), ("T_lammps", "T_tr LAMMPS"), ("T_lammps_err", "+-"), ("rel_diff", "windowed - LAMMPS (rel.)"),
              ("diff_sigma", "diff / sigma"), ("R_ours", "R windowed"), ("R_uniform", "R uniform"), ("R_lammps", "R LAMMPS")]
-    table = "Speed (same invocation, same dt, contact law and driving):\n\n" + markdown_table(rows, speed)
+    imp_cols = [("scene", "scene"), ("N", "N"), ("dt", "dt"), ("ours_psps", "roughgas impulse_ratio p-steps/s"),
+                ("lammps_psps", "LAMMPS p-steps/s (spring, 1 thread)"), ("s_per_time_lammps", "LAMMPS wall s / time unit"),
+                ("s_per_time_impulse_ratio", "impulse_ratio wall s / time unit"),
+                ("ratio", "per time unit: LAMMPS / impulse_ratio"),
+                ("impulse_over_spring", "impulse_ratio / spring (ours)"), ("window_fallbacks", "window redos"),
+                ("T_ours", "T_tr"), ("T_ours_err", "+-"), ("R_ours", "R"), ("R_ours_err", "+-"), ("load1", "load")]
+    loads = [r["load1"] for r in rows + imp_rows] + [t["load1"] for r in rows for t in r["timing_rounds"]]
+    table = (f"Load average (1 min) during the runs: {min(loads):.2f}-{max(loads):.2f} (2 cores). Wall s per time unit "
+             f"and ratios: medians over {ROUNDS} timing rounds (per-round ratios in peer.json); the uniform "
+             "stepper and the particle-steps/s columns: round 1.\n\n"
+             "Speed, like for like (same invocation, same dt, Cundall-Strack spring on both sides, same driving):\n\n"
+             + markdown_table(rows, speed))
+    table += ("\nThe engine's default law (impulse_ratio, windowed) against the same LAMMPS run (spring), same "
+              "invocation and dt:\n\n" + markdown_table(imp_rows, imp_cols))
     table += "\nSteady state over the second half (blocking errors):\n\n" + markdown_table(rows, agree)
     table += (f"\nBinary collision in LAMMPS with the engine's k_n, gamma_n, k_t, dt: head-on r_n = "
               f"{binary['head_on']['r_n']:.5f} (target {binary['target_r_n']:.5f}); oblique sticking "
               f"(g_ct/g_n = 0.2) r_t = {binary['oblique']['r_t']:.4f} (target r_t^m {binary['target_r_t_sticking']:.4f}); "
               f"the same collisions in roughgas: r_n = {binary['roughgas']['head_on']['r_n']:.5f}, "
               f"r_t = {binary['roughgas']['oblique']['r_t']:.4f}.\n")
-    save("peer", dict(machine=facts, rows=rows, binary=binary, runs=runs, duration=DURATION,
+    save("peer", dict(machine=facts, rows=rows, impulse_ratio_rows=imp_rows, binary=binary, runs=runs, duration=DURATION,
                       equilibration=EQUILIBRATION), table)
     plot(runs)
     print(table)
@@ -196,10 +246,13 @@ def plot(runs: dict) -> None:
 
     fig, axes = plt.subplots(1, len(runs), figsize=(5 * len(runs), 3.8), constrained_layout=True, squeeze=False)
     for ax, (name, r) in zip(axes[0], runs.items()):
-        ax.plot(r["ours"]["t"], r["ours"]["T_tr"], "-", label="roughgas T_tr (windowed)")
+        ax.plot(r["ours"]["t"], r["ours"]["T_tr"], "-", label="roughgas T_tr (windowed, spring)")
         ax.plot(r["uniform"]["t"], r["uniform"]["T_tr"], ":", label="roughgas T_tr (uniform)")
         ax.plot(r["lammps"]["t"], r["lammps"]["T_tr"], "--", label="LAMMPS T_tr")
-        ax.plot(r["ours"]["t"], r["ours"]["T_rot"], "-", label="roughgas T_rot")
+        if "impulse_ratio" in r:
+            ax.plot(r["impulse_ratio"]["t"], r["impulse_ratio"]["T_tr"], "-.", label="roughgas T_tr (impulse_ratio)")
+            ax.plot(r["impulse_ratio"]["t"], r["impulse_ratio"]["T_rot"], "-.", label="roughgas T_rot (impulse_ratio)")
+        ax.plot(r["ours"]["t"], r["ours"]["T_rot"], "-", label="roughgas T_rot (spring)")
         ax.plot(r["lammps"]["t"], r["lammps"]["T_rot"], "--", label="LAMMPS T_rot")
         ax.set_title(name)
         ax.set_xlabel("t")
