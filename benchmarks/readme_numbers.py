@@ -356,6 +356,10 @@ NUMBERS = [
     Number("Fitting, sweeps, notebooks, fits/", "acted like a smaller friction (r_t^m = {} +- {}, late R sim/MF {})",
            lambda: tuple(fits_row(None, "paper-fig2-rtm0.4", "fits/results_cundall_strack.json")[k]
                          for k in ("fitA_rtm", "fitA_se", "late_R_ratio")), ".3f"),
+    Number("Fitting, sweeps, notebooks, fits/", "r_t^m = 1 the soft spheres' late T_tr is {} of the theory against the "
+                                                "event-driven {} (old law {})",
+           lambda: (fits_row("soft", "paper-fig1-rtm1")["late_T_tr_ratio"], fits_row("ed", "paper-fig1-rtm1")["late_T_tr_ratio"],
+                    fits_row(None, "paper-fig1-rtm1", "fits/results_cundall_strack.json")["late_T_tr_ratio"]), ".3f"),
     Number("Fitting, sweeps, notebooks, fits/", "the global T_tr sits {}-{}% above the theory at mu = inf",
            lambda: (min(r["late_T_tr_ratio"] for r in fits_rows("ed", "paper-fig1")) - 1,
                     max(r["late_T_tr_ratio"] for r in fits_rows("ed", "paper-fig1")) - 1), pct(0)),

@@ -315,6 +315,15 @@ def findings(results, previous=None):
             txt += (", with a larger T_tr discrepancy: collective flow in the randomly driven dense gas raises the "
                     "global T_tr (docs/physics.md#beyond-the-mean-field)")
         out.append(txt + ".\n")
+    s1, e1 = _row(results, "soft", "paper-fig1-rtm1"), _row(results, "ed", "paper-fig1-rtm1")
+    if s1 and e1 and _law_of(s1) == "impulse_ratio":
+        o1 = _row({"soft": previous}, "soft", "paper-fig1-rtm1") if previous else None
+        old = (f"; the old `cundall_strack` law gave {o1['fitA_rtm']:.3f} and {o1['late_T_tr_ratio']:.3f}") if o1 else ""
+        out.append(f"  At r_t^m = 1 (perfectly rough, no tangential loss in the rule) the `impulse_ratio` soft spheres lose "
+                   f"energy the rule keeps: fitted r_t^m {s1['fitA_rtm']:.3f} +- {s1['fitA_se']:.3f} and late T_tr sim/MF "
+                   f"{s1['late_T_tr_ratio']:.3f} against the event-driven {e1['fitA_rtm']:.3f} and {e1['late_T_tr_ratio']:.3f}"
+                   f"{old} (the cause is not isolated here; benchmarks/contact/ compares the law's binary-collision "
+                   f"r_t with the rule's).\n")
     rows = [r for r in results.get("dsmc", {}).get("rows", []) if r["scene"].startswith("paper-fig2-")]
     if rows:
         txt = ", ".join(f"{_g(r['rtm'])} -> {r['fitA_rtm']:.2f} (rms {r['rms_log_T_tr']:.3f})" for r in rows)
@@ -438,7 +447,7 @@ paper-fig1-* (r_n = 0.95, mu = inf), paper-fig2-* (r_n = 0.95, mu = 0.5), paper-
 (r_t^m = 0.4; several mu at r_n = 0.95, several r_n at mu = 0.5); phi = 0.34, xi0 = 1, T(0) = 1,
 T_rot(0) = 0 after an elastic, smooth equilibration of 5 time units; 20 time units of driving,
 samples every 0.1; seed 0. Run directories: runs/<engine>/<scene>/ (temperatures.csv,
-meta.json, temperatures.png), readable by `roughgas fit`.
+meta.json), readable by `roughgas fit`.
 
 Columns: *r_t^m fit (mu fixed)*: fit A, r_t^m free with mu at its true value (paper closure);
 *<r_t> fit*: fit B, r_t^m and mu free; one run identifies only the combination <r_t> (the

@@ -15,8 +15,9 @@ DSMC engine (roughgas.dsmc: the homogeneous, molecularly chaotic gas the MF theo
 runs every scene at --N-dsmc (default 11025) as a reference that separates the closure's errors
 from those of spatial correlations; the event-driven engine (roughgas.ed: the hard-disc gas itself,
 the paper's method; --engines ed) runs every scene at the same N.
-Run directories: fits/runs/<engine>/<scene>/ (temperatures.csv, meta.json, temperatures.png,
-as `roughgas simulate` writes them; `roughgas fit fits/runs/soft/<scene>` refits one).
+Run directories: fits/runs/<engine>/<scene>/ (temperatures.csv, meta.json as `roughgas simulate`
+writes them, with the code's git commit added as "code_commit"; `roughgas fit fits/runs/soft/<scene>`
+refits one).
 """
 
 from __future__ import annotations
@@ -154,6 +155,8 @@ def simulate(engines, N1, N, log=print, runs=RUNS, only=None, duration=None, N_d
                 (runs / engine / name).mkdir(parents=True, exist_ok=True)
                 write_run(runs / engine / name, scene, result)
                 _stamp(runs / engine / name, commit)
+                # The run's own plot is not kept (fig1-3.png show every run; 100 kB each).
+                (runs / engine / name / "temperatures.png").unlink(missing_ok=True)
             if ckpt is not None:
                 shutil.rmtree(ckpt, ignore_errors=True)
             log(f"[{engine}] {', '.join(n for n, _ in group)}: N = {scenes[0].particles.N}, "

@@ -96,7 +96,10 @@ SUBSET = None if k == 1 else {n for _, pairs in P.FIGURES.values() for _, ns in 
 def figure(key):
     fig, rows = P.paper_figure(key, source, names=SUBSET)
     fig.savefig(OUT / f"02_{key}.png", dpi=100)
-    print(P.FIGURES[key][0], "- late-half means, simulation over MF:")
+    title = P.FIGURES[key][0]
+    for tex, plain in (("$", ""), ("\\mu", "mu"), ("\\infty", "inf"), ("\\leq", "<=")):
+        title = title.replace(tex, plain)
+    print(title, "- late-half means, simulation over MF:")
     print(P.format_rows(rows))
     return rows
 
