@@ -153,12 +153,31 @@ SPEED_NTC = ("DSMC ntc", "N=11025, t=20, dt_factor=0.05")
 
 
 def peer(field: str) -> tuple[float, float]:
-    vals = [r[field] for r in load_json(f"{SIMULATOR}/peer.json")["rows"]]
+    """min, max of ``field`` over the scenes of the idle-host peer run (peer_idle.json: engine 7393bea,
+    the spring on both sides)."""
+    vals = [r[field] for r in load_json(f"{SIMULATOR}/peer_idle.json")["rows"]]
+    return min(vals), max(vals)
+
+
+def peer_rerun(what: str) -> tuple[float, float]:
+    """min, max over the scenes of the loaded re-run (peer.json): ``wall`` the per-round wall-time ratios
+    LAMMPS / ours with the spring, ``cpu`` / ``cpu_impulse`` the CPU-time ratios with the spring / the
+    default impulse_ratio law, ``load`` the load averages recorded."""
+    data = load_json(f"{SIMULATOR}/peer.json")
+    if what == "wall":
+        vals = [x for r in data["rows"] for x in r["ratio_rounds"]]
+    elif what == "cpu":
+        vals = [r["cpu_ratio"] for r in data["rows"]]
+    elif what == "cpu_impulse":
+        vals = [r["cpu_ratio"] for r in data["impulse_ratio_rows"]]
+    else:
+        vals = [r["load1"] for r in data["rows"] + data["impulse_ratio_rows"]]
+        vals += [t["load1"] for r in data["rows"] for t in r["timing_rounds"]]
     return min(vals), max(vals)
 
 
 def peer_scene(scene: str, field: str) -> float:
-    return row(f"{SIMULATOR}/peer.json", scene=scene)[field]
+    return row(f"{SIMULATOR}/peer_idle.json", scene=scene)[field]
 
 
 def windowed_gain(N: int) -> float:
@@ -177,8 +196,17 @@ def meanfield_speedups(kind: str, method: str | None = None, max_error: float = 
     return min(r), max(r)
 
 
-def error_cost(t_n_over_tau: float, steps: float) -> dict:
-    return row(f"{SIMULATOR}/error_cost.json", t_n_over_tau=t_n_over_tau, steps_per_contact=steps)
+def error_cost(stage: str, t_n_multiple: float, steps: float) -> dict:
+    """A point of the speed-against-error map (``dilute``: against DSMC, ``dense``: against ED)."""
+    (r,) = [r for r in load_json(f"{SIMULATOR}/error_cost.json")[stage]["rows"]
+            if r["t_n_multiple"] == t_n_multiple and r["steps_per_contact"] == steps]
+    return r
+
+
+def vs_engines_default() -> dict:
+    """The default soft-sphere row of benchmarks/ed/vs_engines.json."""
+    (r,) = [r for r in load_json("benchmarks/ed/vs_engines.json")["rows"] if r["engine"].endswith("(default)")]
+    return r
 
 
 def fits_dsmc(scene_prefix: str = "", mu=None) -> list[dict]:
@@ -309,6 +337,11 @@ NUMBERS = [
            lambda: (*peer("ratio"), *peer("s_per_time_windowed"), *peer("s_per_time_lammps"),
                     peer("ours_psps")[1], *peer("lammps_psps")),
            lambda x: f"{x:.2f}" if x < 100 else sci(2)(x)),
+    Number(_S, "Re-run with the current engine at load {}-{} (`peer.json`, two timing rounds per scene): the wall-time "
+               "ratio LAMMPS / ours swings {}-{} from round to round; CPU seconds per unit of simulated time, "
+               "LAMMPS over ours, {}-{} with the spring and {}-{} with the default `impulse_ratio` law",
+           lambda: (*peer_rerun("load"), *peer_rerun("wall"), *peer_rerun("cpu"), *peer_rerun("cpu_impulse")),
+           (".0f", ".0f", ".2f", ".2f", ".2f", ".2f", ".2f", ".2f")),
     Number(_S, "the uniform stepper alone runs at {}x LAMMPS per step. Windowed stepping costs {}x less than "
                "uniform at N = 11025, {}x at N = 1000",
            lambda: (peer("ratio_per_step")[1], windowed_gain(11025), windowed_gain(1000)), ".2g"),
@@ -318,10 +351,23 @@ NUMBERS = [
     Number(_S, "{}x (B = 8) and {}x (B = 64) windowed, {}x and {}x uniform",
            lambda: (batch_speedup("windowed", 8), batch_speedup("windowed", 64), batch_speedup("uniform", 8),
                     batch_speedup("uniform", 64)), ".2f"),
-    # the default numerics' collision-frequency bias (benchmarks/simulator/error_cost.json)
-    Number(_S, "collision frequency {}% below Enskog at the default t_n (extrapolating to {}% as t_n -> 0",
-           lambda: (1 - error_cost(0.02, 20.0)["nu_over_enskog"],
-                    load_json(f"{SIMULATOR}/error_cost.json")["fit"]["nu_over_enskog"]["intercept"] - 1), pct(1)),
+    # the default numerics against the truth (benchmarks/simulator/error_cost.json: DSMC at
+    # phi = 0.05, ED at phi = 0.34) and the 10-steps-per-contact departure
+    Number(_S, "T_tr {} +- {}% and R {} +- {}% from DSMC at phi = 0.05, T_tr {} +- {}% and R {} +- {}% from ED at "
+               "phi = 0.34",
+           lambda: tuple(error_cost(st, 1.0, 20.0)[f"err_{k}{e}"] for st in ("dilute", "dense") for k in ("T_tr", "R")
+                         for e in ("", "_sigma")),
+           tuple(f for _ in range(4) for f in (lambda x: f"{100 * x:+.1f}", pct(1)))),
+    Number(_S, "10 steps per contact put R {}% (phi = 0.05) and {}% (phi = 0.34) off",
+           lambda: (error_cost("dilute", 1.0, 10.0)["err_R"], error_cost("dense", 1.0, 10.0)["err_R"]),
+           lambda x: f"{100 * x:+.1f}"),
+    # every engine against ED (benchmarks/ed/vs_engines.json): the default soft row
+    Number("Event-driven hard discs", "`impulse_ratio` law and numerics get T_tr {} +- {}%, T_rot {} +- {}% and R {} +- {}% (the",
+           lambda: tuple(vs_engines_default()[f"{k}_err_rel{e}"] for k in ("T_tr", "T_rot", "R") for e in ("", "_sigma")),
+           tuple(f for _ in range(3) for f in (lambda x: f"{100 * x:+.1f}", pct(1)))),
+    Number("Event-driven hard discs", "R 17% low), for {}x ED's wall time per unit of simulated time",
+           lambda: vs_engines_default()["wall_per_time"] / row("benchmarks/ed/vs_engines.json",
+                                                               engine="ED (reference, N = 11025)")["wall_per_time"], ".2g"),
     # mean-field solves against scipy (benchmarks/meanfield/results.json); 3.1e-8 is the
     # steady-state error of the tolerance where the DOP853 ratio first drops
     Number("Benchmarks", "{}-{}x faster at equal error (CPU time); {}-{}x against DOP853 at steady-state errors "

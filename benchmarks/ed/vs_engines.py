@@ -14,6 +14,7 @@ Writes benchmarks/ed/vs_engines.json, vs_engines.md and vs_engines.png.
     PYTHONPATH=src python benchmarks/ed/vs_engines.py      # ~1 min (after error_cost.py dense)
 """
 
+import hashlib
 import json
 import os
 import subprocess
@@ -60,8 +61,12 @@ rows.append(dict(engine="DSMC (N = 11025)", T_tr=s["T_tr"], T_tr_stat=s["T_tr_er
                  wall_per_time=(wall - r.info.get("compile_s", 0.0)) / (sc.protocol.equilibration_time + sc.protocol.duration),
                  load1=os.getloadavg()[0], **err(s["T_tr"], s["R"], s["T_tr_err"], s["R_err"], s["T_rot_err"])))
 print(json.dumps(rows[-1]), flush=True)
+# only the points made with this checkout's soft numerics (error_cost.json keeps older ones apart)
+SRC = HERE.parent.parent / "src" / "roughgas"
+now = {f: hashlib.sha1((SRC / f).read_bytes()).hexdigest()[:12] for f in ("contact.py", "integrator.py", "multistep.py",
+                                                                          "simulate.py")}
 for p in dense["rows"]:
-    if "failed" in p:
+    if "failed" in p or p.get("hashes") != now:
         continue
     label = (f"soft t_n = {p['t_n_multiple']:g} x default ({p['t_n'] / dense['tau']:.3g} mft), "
              f"{p['steps_per_contact']:g} steps" + (" (default)" if (p["t_n_multiple"], p["steps_per_contact"]) == (1.0, 20.0) else ""))
@@ -70,9 +75,11 @@ for p in dense["rows"]:
                      tangential_model=p.get("tangential_model"), hashes=p.get("hashes"),
                      **err(p["T_tr"], p["R"], p["T_tr_err"], p["R_err"], p["T_rot_err"])))
 cur = ref["current"]
+# the reference against itself: zero error, its own statistical error as the +- column
 rows.append(dict(engine="ED (reference, N = 11025)", T_tr=ref["T_tr"], T_tr_stat=ref["T_tr_err"], R=ref["R"],
                  R_stat=ref["R_err"], wall_per_time=cur["s_per_time"], load1=cur["load1"],
-                 **err(ref["T_tr"], ref["R"], ref["T_tr_err"], ref["R_err"], ref["T_rot_err"])))
+                 **{k2: v for k in ("T_tr", "T_rot", "R") for k2, v in ((f"{k}_err_rel", 0.0),
+                                                                         (f"{k}_err_rel_sigma", ref[f"{k}_err"] / ref[k]))}))
 commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE).stdout.strip()
 out = dict(scene=scene.name, commit=commit, load1=os.getloadavg()[0], reference="collective.json ED N = 11025",
            ed_current=cur, soft_source="benchmarks/simulator/error_cost.json (dense)", rows=rows)

@@ -229,7 +229,7 @@ def save_all(data) -> None:
 
 
 COLUMNS = [("t_n_multiple", "t_n / default"), ("t_n_over_tau", "t_n/tau"), ("steps_per_contact", "t_n/dt"),
-           ("window_fallbacks", "window redos"), ("nu_over_ed", "nu / nu_ED"),
+           ("window_fallbacks", "window redos"),
            ("s_per_time", "wall s / time unit"), ("s_per_collision", "wall s / collision"), ("load1", "load"),
            ("T_tr", "T_tr"), ("err_T_tr", "T_tr err"), ("err_T_tr_sigma", "+-"), ("err_T_rot", "T_rot err"),
            ("err_T_rot_sigma", "+-"), ("R", "R"), ("err_R", "R err"), ("err_R_sigma", "+-")]
@@ -242,6 +242,9 @@ def tabulate(data) -> str:
         if not st or not st.get("rows"):
             continue
         ref = st["reference"]
+        now = code_hashes()
+        stale = [r for r in st["rows"] if r.get("hashes") != now]  # made with other numerics code: listed apart
+        fresh = [r for r in st["rows"] if r.get("hashes") == now]
         if stage == "dense" and ref["current"]["same_trajectory"]:  # (cached before reference_dense did this)
             ref["T_rot_err"] = ref["current"]["T_rot_err"]
         derived(st["rows"], ref, st["tau"])
@@ -263,9 +266,13 @@ def tabulate(data) -> str:
                    f"{cur['s_per_time']:.3g} wall s per time unit (load {cur['load1']:.1f}).")
         out.append(f"### {title}\n\n{how} tau = 1/nu_Enskog at the MF T_tr^eq = {st['tau']:.4g}; default t_n = "
                    f"{st['default_t_n']:.4g} = {st['default_t_n'] / st['tau']:.3g} tau.\n\n"
-                   + markdown_table([r for r in st["rows"] if "failed" not in r], COLUMNS)
+                   + markdown_table([r for r in fresh if "failed" not in r], COLUMNS)
                    + "".join(f"\nt_n x {r['t_n_multiple']:g}, {r['steps_per_contact']:g} steps per contact: stopped ({r['failed']})\n"
-                             for r in st["rows"] if "failed" in r))
+                             for r in fresh if "failed" in r)
+                   + ("\nNot re-run with this code (numerics files of another commit; in error_cost.json): "
+                      + "; ".join(f"t_n x {r['t_n_multiple']:g}, {r['steps_per_contact']:g} steps (contact.py "
+                                  f"{r.get('hashes', {}).get('contact.py')}): T_tr {100 * r['err_T_tr']:+.1f}%, "
+                                  f"R {100 * r['err_R']:+.1f}%" for r in stale if "failed" not in r) + ".\n" if stale else ""))
     return "\n".join(out)
 
 
@@ -275,7 +282,8 @@ def main() -> None:
     if data.get("format") != 2:  # the previous study (error against the stiffest soft run) is replaced
         data = {"format": 2}
     stages = [a for a in sys.argv[1:] if a in GRIDS] or ([] if "--table-only" in sys.argv else list(GRIDS))
-    data["machine"] = machine()
+    if stages:  # --table-only keeps the machine facts of the runs
+        data["machine"] = machine()
     for stage in stages:
         run_stage(stage, data, "--force" in sys.argv)
     table = tabulate(data)
@@ -297,7 +305,7 @@ def plot(data) -> None:
         return
     fig, axes = plt.subplots(len(stages), 3, figsize=(15, 4 * len(stages)), constrained_layout=True, squeeze=False)
     for row_axes, stage in zip(axes, stages):
-        st = data[stage]
+        st = dict(data[stage], rows=[r for r in data[stage]["rows"] if r.get("hashes") == code_hashes()])
         ref = "DSMC, phi = 0.05" if stage == "dilute" else "ED, phi = 0.34"
         for ax, key in zip(row_axes, ("T_tr", "T_rot", "R")):
             for spc in sorted({r["steps_per_contact"] for r in st["rows"]}):

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -148,12 +149,24 @@ def main() -> None:
                                                         ("lammps", lam["particle_steps_per_s"]))}
         assert imp.info["dt"] == dt, "both laws must run at the same dt for the per-time ratio"
         rounds = [dict(per_time, load1=os.getloadavg()[0])]
+        simulated = scene.protocol.equilibration_time + scene.protocol.duration
         for _ in range(ROUNDS - 1):
+            # CPU seconds too (compiled already: these runs do not compile): under a shared host's
+            # load they move less than wall seconds; ours may use both cores, LAMMPS one
+            c0 = time.process_time()
             t_w = simulate.run(scene.replace(**{"collision.tangential_model": "cundall_strack"})).info
+            c1 = time.process_time()
+            u0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             t_l = lammps(cfg)
+            u1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            c2 = time.process_time()
             t_i = simulate.run(scene.replace(**{"collision.tangential_model": "impulse_ratio"})).info
+            c3 = time.process_time()
+            lam_cpu = (u1.ru_utime + u1.ru_stime) - (u0.ru_utime + u0.ru_stime)
             rounds.append(dict(windowed=n / (t_w["particle_steps_per_s"] * dt), lammps=n / (t_l["particle_steps_per_s"] * dt),
-                               impulse_ratio=n / (t_i["particle_steps_per_s"] * dt), load1=os.getloadavg()[0]))
+                               impulse_ratio=n / (t_i["particle_steps_per_s"] * dt), load1=os.getloadavg()[0],
+                               cpu_s_per_time=dict(windowed=(c1 - c0) / simulated, lammps=lam_cpu / simulated,
+                                                   impulse_ratio=(c3 - c2) / simulated)))
             print("round", json.dumps(rounds[-1]), flush=True)
         ratio_w = [r["lammps"] / r["windowed"] for r in rounds]
         ratio_i = [r["lammps"] / r["impulse_ratio"] for r in rounds]
@@ -164,6 +177,8 @@ def main() -> None:
             lammps_psps=lam["particle_steps_per_s"],
             ratio_per_step=uni.info["particle_steps_per_s"] / lam["particle_steps_per_s"],
             ratio=float(np.median(ratio_w)), ratio_rounds=ratio_w, timing_rounds=rounds,
+            cpu_ratio=float(np.median([r["cpu_s_per_time"]["lammps"] / r["cpu_s_per_time"]["windowed"] for r in rounds[1:]]))
+            if len(rounds) > 1 else None,
             s_per_time_uniform=per_time["uniform"], s_per_time_windowed=per_time["windowed"],
             s_per_time_lammps=per_time["lammps"],
             window_fallbacks=info["window_fallbacks"],
@@ -182,6 +197,8 @@ def main() -> None:
             s_per_time_lammps=per_time["lammps"], s_per_time_impulse_ratio=per_time["impulse_ratio"],
             s_per_time_windowed_spring=per_time["windowed"],
             ratio=float(np.median(ratio_i)), ratio_rounds=ratio_i,
+            cpu_ratio=float(np.median([r["cpu_s_per_time"]["lammps"] / r["cpu_s_per_time"]["impulse_ratio"] for r in rounds[1:]]))
+            if len(rounds) > 1 else None,
             impulse_over_spring=per_time["impulse_ratio"] / per_time["windowed"],
             window_fallbacks=imp.info["window_fallbacks"], T_ours=s_imp["T_tr"], T_ours_err=s_imp["T_tr_err"],
             R_ours=s_imp["R"], R_ours_err=s_imp["R_err"], ours_wall_s=walls["impulse_ratio"],
@@ -206,6 +223,7 @@ def main() -> None:
              ("lammps_psps", "LAMMPS p-steps/s (1 thread)"), ("ratio_per_step", "per step: uniform / LAMMPS"),
              ("s_per_time_lammps", "LAMMPS wall s / time unit"), ("s_per_time_uniform", "uniform wall s / time unit"),
              ("s_per_time_windowed", "windowed wall s / time unit"), ("ratio", "per time unit: LAMMPS / windowed"),
+             ("cpu_ratio", "CPU s per time unit: LAMMPS / windowed"),
              ("window_fallbacks", "window redos")]
     agree = [("scene", "scene"), ("T_ours", "T_tr windowed"), ("T_ours_err", "+-"), ("T_uniform", "T_tr uniform"),
              ("T_uniform_err", "+-"), ("T_lammps", "T_tr LAMMPS"), ("T_lammps_err", "+-"), ("rel_diff", "windowed - LAMMPS (rel.)"),
@@ -213,13 +231,14 @@ def main() -> None:
     imp_cols = [("scene", "scene"), ("N", "N"), ("dt", "dt"), ("ours_psps", "roughgas impulse_ratio p-steps/s"),
                 ("lammps_psps", "LAMMPS p-steps/s (spring, 1 thread)"), ("s_per_time_lammps", "LAMMPS wall s / time unit"),
                 ("s_per_time_impulse_ratio", "impulse_ratio wall s / time unit"),
-                ("ratio", "per time unit: LAMMPS / impulse_ratio"),
+                ("ratio", "per time unit: LAMMPS / impulse_ratio"), ("cpu_ratio", "CPU s: LAMMPS / impulse_ratio"),
                 ("impulse_over_spring", "impulse_ratio / spring (ours)"), ("window_fallbacks", "window redos"),
                 ("T_ours", "T_tr"), ("T_ours_err", "+-"), ("R_ours", "R"), ("R_ours_err", "+-"), ("load1", "load")]
     loads = [r["load1"] for r in rows + imp_rows] + [t["load1"] for r in rows for t in r["timing_rounds"]]
     table = (f"Load average (1 min) during the runs: {min(loads):.2f}-{max(loads):.2f} (2 cores). Wall s per time unit "
              f"and ratios: medians over {ROUNDS} timing rounds (per-round ratios in peer.json); the uniform "
-             "stepper and the particle-steps/s columns: round 1.\n\n"
+             "stepper and the particle-steps/s columns: round 1; CPU-second ratios (process CPU time, ours on up to "
+             "2 cores, LAMMPS on 1, set-up and equilibration included on both sides): rounds 2 and later.\n\n"
              "Speed, like for like (same invocation, same dt, Cundall-Strack spring on both sides, same driving):\n\n"
              + markdown_table(rows, speed))
     table += ("\nThe engine's default law (impulse_ratio, windowed) against the same LAMMPS run (spring), same "
