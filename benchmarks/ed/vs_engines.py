@@ -17,6 +17,7 @@ Writes benchmarks/ed/vs_engines.json, vs_engines.md and vs_engines.png.
 import hashlib
 import json
 import os
+import re
 import subprocess
 import time
 from pathlib import Path
@@ -114,7 +115,8 @@ for ax, k in zip(axes, ("T_tr", "T_rot", "R")):
         ax.errorbar([x], [100 * r[k + "_err_rel"]], yerr=[100 * r[k + "_err_rel_sigma"]], capsize=3,
                     marker={"MF": "s", "DSMC": "D", "soft": "o", "ED": "*"}[kind],
                     color={"MF": "C0", "DSMC": "C1", "soft": "C2", "ED": "C3"}[kind])
-        ax.annotate(r["engine"].replace("soft ", "").split(" (")[0] if kind == "soft" else r["engine"].split(" (")[0],
+        m = re.match(r"soft t_n = (\S+) x default .*?, (\S+) steps", r["engine"])
+        ax.annotate(f"t_n x{m[1]}, {m[2]} steps" if m else r["engine"].split(" (")[0],
                     (x, 100 * r[k + "_err_rel"]), fontsize=6, xytext=(3, 3), textcoords="offset points")
     ax.axhline(0, color="0.5", lw=0.8)
     ax.set_xscale("log")
