@@ -4,9 +4,10 @@ Scene paper-fig2-rtm0.4 (r_n = 0.95, r_t^m = 0.4, mu = 0.5, xi0 = 1); ED at N = 
 40000, DSMC (homogeneous, molecular chaos: no flow) at N = 11025; steady state over the last half
 of ``duration`` time units (t_c ~ 1). The global T_tr = m <|v - V|^2>/2 includes the kinetic
 energy of the collective flow the random driving excites; T_tr_local (relative to the mean flow
-of cells of ~16 discs) removes most of it. Writes benchmarks/ed/collective.json and .png.
+of cells of ~16 discs) removes most of it. Writes benchmarks/ed/collective.json and .png
+(``--out collective_long``: collective_long.json and .png).
 
-    PYTHONPATH=src python benchmarks/ed/collective.py [--duration 100]
+    PYTHONPATH=src python benchmarks/ed/collective.py [--duration 100] [--out collective]
 """
 
 import argparse
@@ -26,6 +27,7 @@ from roughgas.scenes import load_scene  # noqa: E402
 ap = argparse.ArgumentParser()
 ap.add_argument("--duration", type=float, default=100.0)
 ap.add_argument("--sizes", default="2000,11025,40000")
+ap.add_argument("--out", default="collective", help="stem of the result files in benchmarks/ed/")
 args = ap.parse_args()
 base = load_scene("paper-fig2-rtm0.4").replace(**{"protocol.duration": args.duration})
 rows = []
@@ -47,7 +49,7 @@ for N in (int(x) for x in args.sizes.split(",")):
     print(json.dumps(row), flush=True)
 out = dict(machine=machine(), scene=base.name, duration=args.duration, window="last half", dsmc=ref, ed=rows,
            load1_end=os.getloadavg()[0], total_wall_s=time.perf_counter() - t0)
-Path(__file__).with_name("collective.json").write_text(json.dumps(out, indent=1))
+Path(__file__).with_name(args.out + ".json").write_text(json.dumps(out, indent=1))
 
 import matplotlib  # noqa: E402
 
@@ -67,4 +69,4 @@ ax.set_ylabel("T_tr / T_tr(DSMC)")
 ax.set_title("phi = 0.34, r_n = 0.95, r_t^m = 0.4, mu = 0.5")
 ax.legend(fontsize=8)
 fig.tight_layout()
-fig.savefig(Path(__file__).with_name("collective.png"), dpi=120)
+fig.savefig(Path(__file__).with_name(args.out + ".png"), dpi=120)

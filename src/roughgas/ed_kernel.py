@@ -9,8 +9,9 @@ Events. Each disc i has exactly one pending event, the earliest of
         t = (r^2 - sigma^2) / (-b + sqrt(b^2 - v^2 (r^2 - sigma^2)))
     (the conjugate of (-b - sqrt(.)) / v^2: no cancellation for grazing or near pairs; an
     overlapping, approaching pair (r^2 < sigma^2 from round-off) gets t = 0: it collides now);
-  * the crossing of a wall of its cell (cells of side l = L / M >= sigma, M = floor(L / sigma),
-    so a disc can only meet discs of its 3 x 3 neighbourhood before one of them changes cell).
+  * the crossing of a wall of its cell (cells of side l = L / M >= sigma, ``cell_size``: sigma at
+    phi = 0.34, 0.65 mean spacings in dilute gases; so a disc can only meet discs of its 3 x 3
+    neighbourhood before one of them changes cell).
 The pending events sit in an indexed 4-ary min-heap over the discs, keys stored in the heap
 (O(log N) per update).
 Positions are lazy: disc i stores r_i at its own time t_i; r_i(t) = r_i + v_i (t - t_i).
