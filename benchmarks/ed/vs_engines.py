@@ -1,9 +1,8 @@
 """Every engine against ED at phi = 0.34, N = 11025 (paper-fig2-rtm0.4): error of T_tr, T_rot, R and cost.
 
-The reference is the ED run of collective.json (100 time units, steady state over the last half,
-with its statistical error); a current ED run of the same scene (made by
-benchmarks/simulator/error_cost.py, stage ``dense``) gives ED's wall time and checks the
-reference. The MF closures' steady states are closed forms (m xi0^2 (1 - 1/N) driving). DSMC
+The reference is the ED run of collective_long.json (300 time units, steady state over the last
+half, with its statistical error); a current ED run of collective.json's 100-unit protocol (made by
+benchmarks/simulator/error_cost.py, stage ``dense``) gives ED's wall time. The MF closures' steady states are closed forms (m xi0^2 (1 - 1/N) driving). DSMC
 (sequential, kick saw-tooth 0.02) is re-run here, the scene and seed of collective.json, for a
 current wall time. The soft-sphere rows are the ``dense`` points of
 benchmarks/simulator/error_cost.json (the contact law of that checkout, several t_n and steps
@@ -82,7 +81,7 @@ rows.append(dict(engine="ED (reference, N = 11025)", T_tr=ref["T_tr"], T_tr_stat
                  **{k2: v for k in ("T_tr", "T_rot", "R") for k2, v in ((f"{k}_err_rel", 0.0),
                                                                          (f"{k}_err_rel_sigma", ref[f"{k}_err"] / ref[k]))}))
 commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE).stdout.strip()
-out = dict(scene=scene.name, commit=commit, load1=os.getloadavg()[0], reference="collective.json ED N = 11025",
+out = dict(scene=scene.name, commit=commit, load1=os.getloadavg()[0], reference=ref["source"],
            ed_current=cur, soft_source="benchmarks/simulator/error_cost.json (dense)", rows=rows)
 (HERE / "vs_engines.json").write_text(json.dumps(out, indent=1))
 

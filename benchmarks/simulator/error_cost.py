@@ -12,8 +12,8 @@ sweeps both, as multiples of the default t_n, against two references of the same
   batch of SEEDS seeds; DSMC runs DSMC_SEEDS seeds of the same N, protocol and window. Errors:
   the seed scatter of the window means (sd / sqrt(seeds)), combined with the reference's.
 * ``dense``: phi = 0.34, N = 11025 (paper-fig2-rtm0.4), against the event-driven engine
-  (``roughgas.ed``): the ED run of ``benchmarks/ed/collective.json`` (100 time units, last half;
-  a current ED run of the same scene checks it and times ED). One soft run per point, window the
+  (``roughgas.ed``): the ED run of ``benchmarks/ed/collective_long.json`` (300 time units, last half;
+  a current ED run of collective.json's 100-unit protocol checks it and times ED). One soft run per point, window the
   last 80% of DURATION (+1 time unit of smooth elastic equilibration from the lattice), blocking
   errors (``roughgas.output.measured_steady_state``). These runs are also the soft rows of
   ``benchmarks/ed/vs_engines.py`` (it reads them from error_cost.json).
@@ -129,29 +129,31 @@ def reference_dilute(scene, t_skip) -> dict:
 
 
 def reference_dense() -> dict:
-    """The ED run of collective.json (reused: same scene and seed) and a current run (wall time, check)."""
+    """ED at N = 11025: the 300-unit run of collective_long.json (reused), and a current run of the
+    100-unit protocol of collective.json (wall time, and a check against that run's trajectory)."""
     coll = json.loads((REPO / "benchmarks" / "ed" / "collective.json").read_text())
-    ref = next(r for r in coll["ed"] if r["N"] == 11025)
+    long = json.loads((REPO / "benchmarks" / "ed" / "collective_long.json").read_text())
+    ref = next(r for r in long["ed"] if r["N"] == 11025)
+    short = next(r for r in coll["ed"] if r["N"] == 11025)
     scene = load_scene(coll["scene"]).replace(**{"protocol.duration": coll["duration"]})
     t0 = time.perf_counter()
     r = ed.run(scene)
     wall = time.perf_counter() - t0
     s = measured_steady_state(r)
     simulated = scene.protocol.equilibration_time + scene.protocol.duration
-    out = dict(engine="ed", source="benchmarks/ed/collective.json (N = 11025, last half of 100 time units)",
-               source_commit=coll["machine"].get("commit"), T_tr=ref["T_tr"], T_tr_err=ref["T_tr_err"],
+    out = dict(engine="ed", source="benchmarks/ed/collective_long.json (N = 11025, last half of 300 time units)",
+               source_commit=long["machine"].get("commit"), T_tr=ref["T_tr"], T_tr_err=ref["T_tr_err"],
                R=ref["R"], R_err=ref["R_err"], T_rot=ref["R"] * ref["T_tr"],
-               # T_rot's error from those of T_tr and R as if independent (collective.json has no T_rot_err;
-               # replaced below by the current run's blocking error when it is the same trajectory)
+               # T_rot's error from those of T_tr and R as if independent (collective_long.json has no
+               # T_rot_err; an upper bound: the two are correlated)
                T_rot_err=ref["R"] * ref["T_tr"] * float(np.hypot(ref["T_tr_err"] / ref["T_tr"], ref["R_err"] / ref["R"])),
                current=dict(T_tr=s["T_tr"], T_tr_err=s["T_tr_err"], T_rot=s["T_rot"], T_rot_err=s["T_rot_err"],
                             R=s["R"], R_err=s["R_err"], collision_frequency=s.get("collision_frequency"), wall_s=wall, compile_s=r.info.get("compile_s", 0.0),
                             collisions_per_s=r.info.get("collisions_per_s"), load1=os.getloadavg()[0],
                             s_per_time=(wall - r.info.get("compile_s", 0.0)) / simulated, simulated=simulated,
                             commit=machine().get("commit")))
-    out["current"]["same_trajectory"] = bool(abs(s["T_tr"] - ref["T_tr"]) < 1e-9 * ref["T_tr"])
-    if out["current"]["same_trajectory"]:  # then its blocking error of T_rot is the reference's
-        out["T_rot_err"] = s["T_rot_err"]
+    # the current code against the 100-unit run of the same scene and seed: the same trajectory or not
+    out["current"]["same_trajectory_as_100_unit_run"] = bool(abs(s["T_tr"] - short["T_tr"]) < 1e-9 * short["T_tr"])
     out["s_per_time"] = out["current"]["s_per_time"]
     return out
 
@@ -245,8 +247,6 @@ def tabulate(data) -> str:
         now = code_hashes()
         stale = [r for r in st["rows"] if r.get("hashes") != now]  # made with other numerics code: listed apart
         fresh = [r for r in st["rows"] if r.get("hashes") == now]
-        if stage == "dense" and ref["current"]["same_trajectory"]:  # (cached before reference_dense did this)
-            ref["T_rot_err"] = ref["current"]["T_rot_err"]
         derived(st["rows"], ref, st["tau"])
         if stage == "dilute":
             how = (f"N = {st['N']}, {st['rows'][0]['seeds']} seeds x {st['duration']:g} time units per point "
@@ -261,9 +261,8 @@ def tabulate(data) -> str:
                    f"equilibration from the lattice), window the last {DENSE_WINDOW:.0%}, blocking errors; reference ED "
                    f"({ref['source']}): T_tr = {ref['T_tr']:.4f} +- {ref['T_tr_err']:.4f}, R = {ref['R']:.4f} +- "
                    f"{ref['R_err']:.4f}; the current ED run of that scene gives T_tr = {cur['T_tr']:.4f} +- "
-                   f"{cur['T_tr_err']:.4f}, R = {cur['R']:.4f} +- {cur['R_err']:.4f} "
-                   f"({'the same trajectory' if cur['same_trajectory'] else 'another trajectory of the same scene'}) at "
-                   f"{cur['s_per_time']:.3g} wall s per time unit (load {cur['load1']:.1f}).")
+                   f"{cur['T_tr_err']:.4f}, R = {cur['R']:.4f} +- {cur['R_err']:.4f} over 100 time units "
+                   f"at {cur['s_per_time']:.3g} wall s per time unit (load {cur['load1']:.1f}).")
         out.append(f"### {title}\n\n{how} tau = 1/nu_Enskog at the MF T_tr^eq = {st['tau']:.4g}; default t_n = "
                    f"{st['default_t_n']:.4g} = {st['default_t_n'] / st['tau']:.3g} tau.\n\n"
                    + markdown_table([r for r in fresh if "failed" not in r], COLUMNS)
