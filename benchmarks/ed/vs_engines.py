@@ -1,9 +1,8 @@
 """Every engine against ED at phi = 0.34, N = 11025 (paper-fig2-rtm0.4): error of T_tr, T_rot, R and cost.
 
-The reference is the ED run of collective.json (100 time units, steady state over the last half,
-with its statistical error); a current ED run of the same scene (made by
-benchmarks/simulator/error_cost.py, stage ``dense``) gives ED's wall time and checks the
-reference. The MF closures' steady states are closed forms (m xi0^2 (1 - 1/N) driving). DSMC
+The reference is the ED run of collective_long.json (300 time units, steady state over the last
+half, with its statistical error); a current ED run of collective.json's 100-unit protocol (made by
+benchmarks/simulator/error_cost.py, stage ``dense``) gives ED's wall time. The MF closures' steady states are closed forms (m xi0^2 (1 - 1/N) driving). DSMC
 (sequential, kick saw-tooth 0.02) is re-run here, the scene and seed of collective.json, for a
 current wall time. The soft-sphere rows are the ``dense`` points of
 benchmarks/simulator/error_cost.json (the contact law of that checkout, several t_n and steps
@@ -14,8 +13,10 @@ Writes benchmarks/ed/vs_engines.json, vs_engines.md and vs_engines.png.
     PYTHONPATH=src python benchmarks/ed/vs_engines.py      # ~1 min (after error_cost.py dense)
 """
 
+import hashlib
 import json
 import os
+import re
 import subprocess
 import time
 from pathlib import Path
@@ -60,8 +61,12 @@ rows.append(dict(engine="DSMC (N = 11025)", T_tr=s["T_tr"], T_tr_stat=s["T_tr_er
                  wall_per_time=(wall - r.info.get("compile_s", 0.0)) / (sc.protocol.equilibration_time + sc.protocol.duration),
                  load1=os.getloadavg()[0], **err(s["T_tr"], s["R"], s["T_tr_err"], s["R_err"], s["T_rot_err"])))
 print(json.dumps(rows[-1]), flush=True)
+# only the points made with this checkout's soft numerics (error_cost.json keeps older ones apart)
+SRC = HERE.parent.parent / "src" / "roughgas"
+now = {f: hashlib.sha1((SRC / f).read_bytes()).hexdigest()[:12] for f in ("contact.py", "integrator.py", "multistep.py",
+                                                                          "simulate.py")}
 for p in dense["rows"]:
-    if "failed" in p:
+    if "failed" in p or p.get("hashes") != now:
         continue
     label = (f"soft t_n = {p['t_n_multiple']:g} x default ({p['t_n'] / dense['tau']:.3g} mft), "
              f"{p['steps_per_contact']:g} steps" + (" (default)" if (p["t_n_multiple"], p["steps_per_contact"]) == (1.0, 20.0) else ""))
@@ -70,11 +75,13 @@ for p in dense["rows"]:
                      tangential_model=p.get("tangential_model"), hashes=p.get("hashes"),
                      **err(p["T_tr"], p["R"], p["T_tr_err"], p["R_err"], p["T_rot_err"])))
 cur = ref["current"]
+# the reference against itself: zero error, its own statistical error as the +- column
 rows.append(dict(engine="ED (reference, N = 11025)", T_tr=ref["T_tr"], T_tr_stat=ref["T_tr_err"], R=ref["R"],
                  R_stat=ref["R_err"], wall_per_time=cur["s_per_time"], load1=cur["load1"],
-                 **err(ref["T_tr"], ref["R"], ref["T_tr_err"], ref["R_err"], ref["T_rot_err"])))
+                 **{k2: v for k in ("T_tr", "T_rot", "R") for k2, v in ((f"{k}_err_rel", 0.0),
+                                                                         (f"{k}_err_rel_sigma", ref[f"{k}_err"] / ref[k]))}))
 commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE).stdout.strip()
-out = dict(scene=scene.name, commit=commit, load1=os.getloadavg()[0], reference="collective.json ED N = 11025",
+out = dict(scene=scene.name, commit=commit, load1=os.getloadavg()[0], reference=ref["source"],
            ed_current=cur, soft_source="benchmarks/simulator/error_cost.json (dense)", rows=rows)
 (HERE / "vs_engines.json").write_text(json.dumps(out, indent=1))
 
@@ -107,7 +114,8 @@ for ax, k in zip(axes, ("T_tr", "T_rot", "R")):
         ax.errorbar([x], [100 * r[k + "_err_rel"]], yerr=[100 * r[k + "_err_rel_sigma"]], capsize=3,
                     marker={"MF": "s", "DSMC": "D", "soft": "o", "ED": "*"}[kind],
                     color={"MF": "C0", "DSMC": "C1", "soft": "C2", "ED": "C3"}[kind])
-        ax.annotate(r["engine"].replace("soft ", "").split(" (")[0] if kind == "soft" else r["engine"].split(" (")[0],
+        m = re.match(r"soft t_n = (\S+) x default .*?, (\S+) steps", r["engine"])
+        ax.annotate(f"t_n x{m[1]}, {m[2]} steps" if m else r["engine"].split(" (")[0],
                     (x, 100 * r[k + "_err_rel"]), fontsize=6, xytext=(3, 3), textcoords="offset points")
     ax.axhline(0, color="0.5", lw=0.8)
     ax.set_xscale("log")

@@ -12,8 +12,8 @@ sweeps both, as multiples of the default t_n, against two references of the same
   batch of SEEDS seeds; DSMC runs DSMC_SEEDS seeds of the same N, protocol and window. Errors:
   the seed scatter of the window means (sd / sqrt(seeds)), combined with the reference's.
 * ``dense``: phi = 0.34, N = 11025 (paper-fig2-rtm0.4), against the event-driven engine
-  (``roughgas.ed``): the ED run of ``benchmarks/ed/collective.json`` (100 time units, last half;
-  a current ED run of the same scene checks it and times ED). One soft run per point, window the
+  (``roughgas.ed``): the ED run of ``benchmarks/ed/collective_long.json`` (300 time units, last half;
+  a current ED run of collective.json's 100-unit protocol checks it and times ED). One soft run per point, window the
   last 80% of DURATION (+1 time unit of smooth elastic equilibration from the lattice), blocking
   errors (``roughgas.output.measured_steady_state``). These runs are also the soft rows of
   ``benchmarks/ed/vs_engines.py`` (it reads them from error_cost.json).
@@ -129,29 +129,31 @@ def reference_dilute(scene, t_skip) -> dict:
 
 
 def reference_dense() -> dict:
-    """The ED run of collective.json (reused: same scene and seed) and a current run (wall time, check)."""
+    """ED at N = 11025: the 300-unit run of collective_long.json (reused), and a current run of the
+    100-unit protocol of collective.json (wall time, and a check against that run's trajectory)."""
     coll = json.loads((REPO / "benchmarks" / "ed" / "collective.json").read_text())
-    ref = next(r for r in coll["ed"] if r["N"] == 11025)
+    long = json.loads((REPO / "benchmarks" / "ed" / "collective_long.json").read_text())
+    ref = next(r for r in long["ed"] if r["N"] == 11025)
+    short = next(r for r in coll["ed"] if r["N"] == 11025)
     scene = load_scene(coll["scene"]).replace(**{"protocol.duration": coll["duration"]})
     t0 = time.perf_counter()
     r = ed.run(scene)
     wall = time.perf_counter() - t0
     s = measured_steady_state(r)
     simulated = scene.protocol.equilibration_time + scene.protocol.duration
-    out = dict(engine="ed", source="benchmarks/ed/collective.json (N = 11025, last half of 100 time units)",
-               source_commit=coll["machine"].get("commit"), T_tr=ref["T_tr"], T_tr_err=ref["T_tr_err"],
+    out = dict(engine="ed", source="benchmarks/ed/collective_long.json (N = 11025, last half of 300 time units)",
+               source_commit=long["machine"].get("commit"), T_tr=ref["T_tr"], T_tr_err=ref["T_tr_err"],
                R=ref["R"], R_err=ref["R_err"], T_rot=ref["R"] * ref["T_tr"],
-               # T_rot's error from those of T_tr and R as if independent (collective.json has no T_rot_err;
-               # replaced below by the current run's blocking error when it is the same trajectory)
+               # T_rot's error from those of T_tr and R as if independent (collective_long.json has no
+               # T_rot_err; an upper bound: the two are correlated)
                T_rot_err=ref["R"] * ref["T_tr"] * float(np.hypot(ref["T_tr_err"] / ref["T_tr"], ref["R_err"] / ref["R"])),
                current=dict(T_tr=s["T_tr"], T_tr_err=s["T_tr_err"], T_rot=s["T_rot"], T_rot_err=s["T_rot_err"],
                             R=s["R"], R_err=s["R_err"], collision_frequency=s.get("collision_frequency"), wall_s=wall, compile_s=r.info.get("compile_s", 0.0),
                             collisions_per_s=r.info.get("collisions_per_s"), load1=os.getloadavg()[0],
                             s_per_time=(wall - r.info.get("compile_s", 0.0)) / simulated, simulated=simulated,
                             commit=machine().get("commit")))
-    out["current"]["same_trajectory"] = bool(abs(s["T_tr"] - ref["T_tr"]) < 1e-9 * ref["T_tr"])
-    if out["current"]["same_trajectory"]:  # then its blocking error of T_rot is the reference's
-        out["T_rot_err"] = s["T_rot_err"]
+    # the current code against the 100-unit run of the same scene and seed: the same trajectory or not
+    out["current"]["same_trajectory_as_100_unit_run"] = bool(abs(s["T_tr"] - short["T_tr"]) < 1e-9 * short["T_tr"])
     out["s_per_time"] = out["current"]["s_per_time"]
     return out
 
@@ -229,7 +231,7 @@ def save_all(data) -> None:
 
 
 COLUMNS = [("t_n_multiple", "t_n / default"), ("t_n_over_tau", "t_n/tau"), ("steps_per_contact", "t_n/dt"),
-           ("window_fallbacks", "window redos"), ("nu_over_ed", "nu / nu_ED"),
+           ("window_fallbacks", "window redos"),
            ("s_per_time", "wall s / time unit"), ("s_per_collision", "wall s / collision"), ("load1", "load"),
            ("T_tr", "T_tr"), ("err_T_tr", "T_tr err"), ("err_T_tr_sigma", "+-"), ("err_T_rot", "T_rot err"),
            ("err_T_rot_sigma", "+-"), ("R", "R"), ("err_R", "R err"), ("err_R_sigma", "+-")]
@@ -242,8 +244,9 @@ def tabulate(data) -> str:
         if not st or not st.get("rows"):
             continue
         ref = st["reference"]
-        if stage == "dense" and ref["current"]["same_trajectory"]:  # (cached before reference_dense did this)
-            ref["T_rot_err"] = ref["current"]["T_rot_err"]
+        now = code_hashes()
+        stale = [r for r in st["rows"] if r.get("hashes") != now]  # made with other numerics code: listed apart
+        fresh = [r for r in st["rows"] if r.get("hashes") == now]
         derived(st["rows"], ref, st["tau"])
         if stage == "dilute":
             how = (f"N = {st['N']}, {st['rows'][0]['seeds']} seeds x {st['duration']:g} time units per point "
@@ -258,14 +261,17 @@ def tabulate(data) -> str:
                    f"equilibration from the lattice), window the last {DENSE_WINDOW:.0%}, blocking errors; reference ED "
                    f"({ref['source']}): T_tr = {ref['T_tr']:.4f} +- {ref['T_tr_err']:.4f}, R = {ref['R']:.4f} +- "
                    f"{ref['R_err']:.4f}; the current ED run of that scene gives T_tr = {cur['T_tr']:.4f} +- "
-                   f"{cur['T_tr_err']:.4f}, R = {cur['R']:.4f} +- {cur['R_err']:.4f} "
-                   f"({'the same trajectory' if cur['same_trajectory'] else 'another trajectory of the same scene'}) at "
-                   f"{cur['s_per_time']:.3g} wall s per time unit (load {cur['load1']:.1f}).")
+                   f"{cur['T_tr_err']:.4f}, R = {cur['R']:.4f} +- {cur['R_err']:.4f} over 100 time units "
+                   f"at {cur['s_per_time']:.3g} wall s per time unit (load {cur['load1']:.1f}).")
         out.append(f"### {title}\n\n{how} tau = 1/nu_Enskog at the MF T_tr^eq = {st['tau']:.4g}; default t_n = "
                    f"{st['default_t_n']:.4g} = {st['default_t_n'] / st['tau']:.3g} tau.\n\n"
-                   + markdown_table([r for r in st["rows"] if "failed" not in r], COLUMNS)
+                   + markdown_table([r for r in fresh if "failed" not in r], COLUMNS)
                    + "".join(f"\nt_n x {r['t_n_multiple']:g}, {r['steps_per_contact']:g} steps per contact: stopped ({r['failed']})\n"
-                             for r in st["rows"] if "failed" in r))
+                             for r in fresh if "failed" in r)
+                   + ("\nNot re-run with this code (numerics files of another commit; in error_cost.json): "
+                      + "; ".join(f"t_n x {r['t_n_multiple']:g}, {r['steps_per_contact']:g} steps (contact.py "
+                                  f"{r.get('hashes', {}).get('contact.py')}): T_tr {100 * r['err_T_tr']:+.1f}%, "
+                                  f"R {100 * r['err_R']:+.1f}%" for r in stale if "failed" not in r) + ".\n" if stale else ""))
     return "\n".join(out)
 
 
@@ -275,7 +281,8 @@ def main() -> None:
     if data.get("format") != 2:  # the previous study (error against the stiffest soft run) is replaced
         data = {"format": 2}
     stages = [a for a in sys.argv[1:] if a in GRIDS] or ([] if "--table-only" in sys.argv else list(GRIDS))
-    data["machine"] = machine()
+    if stages:  # --table-only keeps the machine facts of the runs
+        data["machine"] = machine()
     for stage in stages:
         run_stage(stage, data, "--force" in sys.argv)
     table = tabulate(data)
@@ -297,7 +304,7 @@ def plot(data) -> None:
         return
     fig, axes = plt.subplots(len(stages), 3, figsize=(15, 4 * len(stages)), constrained_layout=True, squeeze=False)
     for row_axes, stage in zip(axes, stages):
-        st = data[stage]
+        st = dict(data[stage], rows=[r for r in data[stage]["rows"] if r.get("hashes") == code_hashes()])
         ref = "DSMC, phi = 0.05" if stage == "dilute" else "ED, phi = 0.34"
         for ax, key in zip(row_axes, ("T_tr", "T_rot", "R")):
             for spc in sorted({r["steps_per_contact"] for r in st["rows"]}):
