@@ -38,16 +38,20 @@ def _collider(n_cases):
         b = pos.shape[0]
 
         def body(_, c):
-            s, ov_max, n_apse = c
+            s, ov_max, n_apse, impulse = c
             s = ig.batched_step(cfg, s, params)  # rebuild decided once for the batch
             d = nb.minimum_image(s.position[:, 1] - s.position[:, 0], BOX)
             dist = jnp.sqrt(jnp.sum(d * d, axis=-1))
+            n = d / dist[:, None]
             deeper = 1.0 - dist > ov_max
-            return s, jnp.maximum(ov_max, 1.0 - dist), jnp.where(deeper[:, None], d / dist[:, None], n_apse)
+            # the normal impulse int F_n n dt (the force on 0 is -F_n n + F_t t; each force
+            # sample acts for dt in velocity Verlet)
+            impulse = impulse + (-jnp.sum(s.force[:, 0] * n, axis=-1) * params.dt)[:, None] * n
+            return s, jnp.maximum(ov_max, 1.0 - dist), jnp.where(deeper[:, None], n, n_apse), impulse
 
-        init_c = (s, jnp.zeros((b,)), jnp.tile(jnp.asarray([1.0, 0.0]), (b, 1)))
-        s, _, n_apse = jax.lax.fori_loop(0, n_steps, body, init_c)
-        return s.velocity, s.spin, n_apse, s.position
+        init_c = (s, jnp.zeros((b,)), jnp.tile(jnp.asarray([1.0, 0.0]), (b, 1)), jnp.zeros((b, 2)))
+        s, _, n_apse, impulse = jax.lax.fori_loop(0, n_steps, body, init_c)
+        return s.velocity, s.spin, n_apse, s.position, impulse / jnp.linalg.norm(impulse, axis=-1)[:, None]
 
     return jax.jit(run)
 
@@ -81,11 +85,18 @@ def _law(r_n, rtm, mu, t_n, model):
     return _LAWS[key]
 
 
-def _run(collider, cases, t_n=T_N, steps=STEPS, model="impulse_ratio"):
-    """Soft and rule outcomes in the apse frame: dict of arrays per case."""
+def _run(collider, cases, t_n=T_N, steps=STEPS, model="impulse_ratio", raw=False, frame="apse"):
+    """Soft and rule outcomes in the apse frame: dict of arrays per case.
+
+    ``model``: one name, or one per case (a batch mixing the laws); ``raw``: return the soft
+    final velocities and spins instead; ``frame="impulse"``: the rule applied on the normal along
+    the summed normal impulse int F_n n dt (with F_t = lambda F_n along t = z x n the total
+    impulse is |J| (-n_J + lambda t_J): in that frame a soft impulse_ratio collision is an
+    instantaneous one; benchmarks/contact/rt_grid.py reports both frames)."""
     dt = t_n / steps
+    models = [model] * len(cases) if isinstance(model, str) else list(model)
     pos, vel, spin, laws = [], [], [], []
-    for gam, w1, w2, r_n, rtm, mu, phase in cases:
+    for (gam, w1, w2, r_n, rtm, mu, phase), model in zip(cases, models):
         g = G * np.array([math.cos(math.radians(gam)), math.sin(math.radians(gam))])
         tau = (2.0 + phase) * dt
         x1 = np.array([4.0, 5.0])
@@ -97,10 +108,14 @@ def _run(collider, cases, t_n=T_N, steps=STEPS, model="impulse_ratio"):
     b = len(cases)
     params = ig.Params(law, jnp.zeros(b), jnp.full(b, dt), jnp.full(b, dt))
     n_steps = jnp.asarray(3 + int(1.8 * steps))  # traced: one compilation for every resolution
-    v, w, n_a, x = (np.asarray(z) for z in collider(jnp.asarray(pos), jnp.asarray(vel), jnp.asarray(spin), params,
-                                                    n_steps))
+    v, w, n_a, x, n_j = (np.asarray(z) for z in collider(jnp.asarray(pos), jnp.asarray(vel), jnp.asarray(spin),
+                                                         params, n_steps))
+    if frame == "impulse":
+        n_a = n_j
     sep = np.linalg.norm(x[:, 1] - x[:, 0], axis=-1)
     assert np.all(sep > 1.0), "a case is still in contact"
+    if raw:
+        return v, w
     vel, spin = np.asarray(vel), np.asarray(spin)
     rule = collision.CollisionRule(np.array([c[3] for c in cases]), np.array([c[4] for c in cases]),
                                    np.array([c[5] for c in cases]), Q)
@@ -174,6 +189,26 @@ def test_old_law_departs_from_the_rule(collider, grid):
     """The same check fails for the Cundall-Strack spring at finite friction (benchmarks/contact:
     0.32 at the kink): the test above can fail, and the two laws really differ."""
     assert np.max(_slip_error(_run(collider, grid, model="cundall_strack"))) > 0.1
+
+
+def test_one_batch_mixes_both_laws(collider, grid):
+    """A vmapped batch whose cases alternate cundall_strack / impulse_ratio (the model is a traced
+    field of ContactLaw, both laws are evaluated and one is selected per pair): every case ends
+    with the velocities and spins of the same case in a batch of one law to round-off (same
+    compiled program and shapes, so the same floating-point operations; bound 1e-12 of |g|),
+    and the three batches share one compilation of the collider."""
+    models = ["cundall_strack" if k % 2 else "impulse_ratio" for k in range(len(grid))]
+    v_mix, w_mix = _run(collider, grid, model=models, raw=True)
+    compiled = collider._cache_size()
+    v_ir, w_ir = _run(collider, grid, model="impulse_ratio", raw=True)
+    v_cs, w_cs = _run(collider, grid, model="cundall_strack", raw=True)
+    assert collider._cache_size() == compiled == 1  # no recompilation for another law or a mix
+    cs = np.array([m == "cundall_strack" for m in models])
+    v_ref = np.where(cs[:, None, None], v_cs, v_ir)
+    w_ref = np.where(cs[:, None], w_cs, w_ir)
+    assert np.max(np.abs(v_mix - v_ref)) < 1e-12 * G
+    assert np.max(np.abs(w_mix - w_ref)) < 1e-12 * G / 0.5
+    assert np.max(np.abs(v_cs - v_ir)) > 1e-2 * G  # the laws really differ on these cases
 
 
 # ------------------------------------------------------------------ contacts that are not binary

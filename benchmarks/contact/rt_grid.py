@@ -8,9 +8,16 @@ r_n {0.5, 0.9} x r_t^m {-0.5, 0.4, 0.9} x mu {0.1, 0.5, inf}, q = 2/5, |g| = 2, 
 collision phase; seed 3. Numerics: default (|g| t_n / d = 0.02: the default contact time
 0.01 d sqrt(m / T) at T = 1, 20 steps per contact) and t_n / 4 with 80 steps. The rule
 (``roughgas.collision.collide``) is applied in the apse frame (normal at the largest overlap)
-to the incoming velocities. Error: |g_ct'(soft) - g_ct'(rule)| / max(|g_ct|, |g_n|), i.e.
+to the incoming velocities; ``impulse_frame`` repeats every number with the normal along the
+summed normal impulse int F_n n dt, in which a soft impulse_ratio collision is exactly an
+instantaneous one (|J| (-n_J + lambda t_J); tests/test_impulse_ratio.py). Error: |g_ct'(soft) - g_ct'(rule)| / max(|g_ct|, |g_n|), i.e.
 the error of r_t where the slip is at least the normal speed (the same collider as
-tests/test_impulse_ratio.py).
+tests/test_impulse_ratio.py). Also per run: the largest |r_n' - r_n| (normal velocity in the
+apse frame), per angle.
+
+``convergence``: the impulse_ratio law at other numerics (t_n / f, steps per contact), which
+separates the time step's error (more steps at the same t_n) from the contact time's (smaller
+t_n at the same steps). ``grazing_89deg``: the same 972 cases at 89 deg.
 """
 
 from __future__ import annotations
@@ -29,31 +36,61 @@ import test_impulse_ratio as T  # noqa: E402  (the tests' collider: one definiti
 from roughgas.io import save_figure_atomic, write_bytes_atomic, write_csv_atomic  # noqa: E402
 
 
+def _summary_frames(col, cases, t_n, steps, model="impulse_ratio"):
+    """``_summary`` in the apse frame (the tests' metric), plus the same numbers in the impulse frame."""
+    r = _summary(T._run(col, cases, t_n=t_n, steps=steps, model=model), cases, t_n, steps)
+    r["impulse_frame"] = _summary(T._run(col, cases, t_n=t_n, steps=steps, model=model, frame="impulse"), cases, t_n,
+                                  steps)
+    return r
+
+
+def _summary(out, cases, t_n, steps):
+    err = T._slip_error(out)
+    gam = np.array([c[0] for c in cases])
+    mu = np.array([c[5] for c in cases])
+    rn_err = np.abs(out["g_n_soft"] / out["g_n"] + np.array([c[3] for c in cases]))
+    angles = sorted(set(gam.tolist()))
+    up_to = {f"max_error_up_to_{a}deg": float(np.max(err[gam <= a])) for a in (80, 30) if np.any(gam <= a)}
+    return {
+        "g_t_n_over_d": T.G * t_n, "steps_per_contact": steps,
+        "max_error": float(np.max(err)), **up_to,
+        "max_error_by_mu": {str(m): float(np.max(err[mu == m])) for m in (0.1, 0.5, math.inf)},
+        "max_error_by_angle": [float(np.max(err[gam == a])) for a in angles],
+        "max_normal_restitution_error": float(np.max(rn_err)),
+        **({"max_normal_restitution_error_up_to_80deg": float(np.max(rn_err[gam <= 80.0]))} if np.any(gam <= 80) else {}),
+        "max_normal_restitution_error_by_angle": [float(np.max(rn_err[gam == a])) for a in angles],
+    }
+
+
+#: impulse_ratio at other numerics: which part of the error is the time step's (steps per contact
+#: at fixed t_n) and which the contact time's (t_n at fixed steps per contact)
+CONVERGENCE = ((1, 40), (1, 80), (2, 20), (3, 20), (3, 40), (4, 20), (8, 20))
+
+
 def main():
     col = T._collider(None)
     cases = T._cases(np.random.default_rng(3), T.ANGLES, 3, (0.5, 0.9), (-0.5, 0.4, 0.9), (0.1, 0.5, math.inf))
-    gam = np.array([c[0] for c in cases])
-    mu = np.array([c[5] for c in cases])
-    result = {"cases": len(cases), "angles_deg": [float(a) for a in T.ANGLES], "runs": {}}
+    result = {"cases": len(cases), "angles_deg": [float(a) for a in T.ANGLES], "runs": {}, "convergence": {},
+              "grazing_89deg": {}}
     cols = {"gamma_deg": T.ANGLES}
     for model in ("impulse_ratio", "cundall_strack"):
         for label, t_n, steps in (("default", T.T_N, T.STEPS), ("t_n/4", T.T_N / 4, 4 * T.STEPS)):
-            out = T._run(col, cases, t_n=t_n, steps=steps, model=model)
-            err = T._slip_error(out)
-            per_angle = [float(np.max(err[gam == a])) for a in T.ANGLES]
             key = f"{model} {label}"
-            result["runs"][key] = {
-                "g_t_n_over_d": T.G * t_n, "steps_per_contact": steps,
-                "max_error": float(np.max(err)),
-                "max_error_up_to_80deg": float(np.max(err[gam <= 80.0])),
-                "max_error_up_to_30deg": float(np.max(err[gam <= 30.0])),
-                "max_error_by_mu": {str(m): float(np.max(err[mu == m])) for m in (0.1, 0.5, math.inf)},
-                "max_error_by_angle": per_angle,
-                "max_normal_restitution_error": float(np.max(np.abs(out["g_n_soft"] / out["g_n"]
-                                                                    + np.array([c[3] for c in cases])))),
-            }
-            cols[f"{model}_{label.replace('/', '_')}"] = np.array(per_angle)
-            print(key, {k: v for k, v in result["runs"][key].items() if k != "max_error_by_angle"})
+            result["runs"][key] = _summary_frames(col, cases, t_n, steps, model)
+            cols[f"{model}_{label.replace('/', '_')}"] = np.array(result["runs"][key]["max_error_by_angle"])
+            print(key, {k: v for k, v in result["runs"][key].items() if "by_angle" not in k and k != "impulse_frame"})
+    for f, steps in CONVERGENCE:
+        key = f"impulse_ratio t_n/{f} {steps} steps"
+        result["convergence"][key] = _summary_frames(col, cases, T.T_N / f, steps)
+        print(key, {k: v for k, v in result["convergence"][key].items() if "by_angle" not in k and k != "impulse_frame"})
+    # the same 972 cases (spins, mu, r_n, r_t^m, phases) at 89 deg: same shapes, no recompilation
+    grazing = [(89.0,) + c[1:] for c in cases]
+    for label, t_n, steps in (("default", T.T_N, T.STEPS), ("t_n/4", T.T_N / 4, 4 * T.STEPS)):
+        key = f"impulse_ratio {label}"
+        r = _summary_frames(col, grazing, t_n, steps)
+        r["impulse_frame"] = {k: v for k, v in r["impulse_frame"].items() if "by_angle" not in k}
+        result["grazing_89deg"][key] = {k: v for k, v in r.items() if "by_angle" not in k}
+        print("89 deg", key, result["grazing_89deg"][key])
     write_bytes_atomic(HERE / "rt_grid.json", (json.dumps(result, indent=1) + "\n").encode())
     write_csv_atomic(HERE / "rt_grid.csv", cols)
 
@@ -66,6 +103,8 @@ def main():
     for key, mk in (("impulse_ratio default", "o-"), ("impulse_ratio t_n/4", "x-"),
                     ("cundall_strack default", "s--"), ("cundall_strack t_n/4", "d--")):
         ax.semilogy(T.ANGLES, result["runs"][key]["max_error_by_angle"], mk, ms=4, label=key)
+    for key, mk in (("impulse_ratio t_n/1 40 steps", ":"), ("impulse_ratio t_n/3 40 steps", "-.")):
+        ax.semilogy(T.ANGLES, result["convergence"][key]["max_error_by_angle"], mk, lw=1, label=key)
     ax.axhline(0.01, color="k", lw=0.8)
     ax.set_xlabel("impact angle gamma [deg]")
     ax.set_ylabel("max |g_ct' - rule| / max(|g_ct|, |g_n|)")
