@@ -5,7 +5,7 @@ of tests/test_impulse_ratio_physics.py (one definition: this script imports it),
 ROUGHGAS_FULL size by default (N = 1000, 100 time units; every scene in one soft vmapped batch,
 seeds 100 + k; DSMC 8 seeds per scene, kick_sawtooth 0.02). The error of a deviation combines
 the soft run's sigma (the spread of the DSMC seeds' window means: one run of this N and window)
-and the DSMC mean's sigma / sqrt(8). Writes dilute_grid.json next to this file.
+and the DSMC mean's sigma / sqrt(8). Writes dilute_grid_N{N}_t{DURATION}.json next to this file.
 
     PYTHONPATH=src python benchmarks/contact/dilute_grid.py [N] [DURATION]
 """
@@ -68,7 +68,8 @@ def main(n=1000, duration=100.0):
            "commit": commit, "load_start": load0, "load_end": os.getloadavg()[0],
            "cpu_s_soft": cpu_soft, "wall_s_soft": wall_soft, "cpu_s_total": _cpu() - cpu0,
            "wall_s_total": time.time() - wall0, "rows": rows}
-    write_bytes_atomic(HERE / "dilute_grid.json", (json.dumps(out, indent=1) + "\n").encode())
+    name = f"dilute_grid_N{P.N}_t{P.DURATION:g}.json"
+    write_bytes_atomic(HERE / name, (json.dumps(out, indent=1) + "\n").encode())
     print(json.dumps({k: v for k, v in out.items() if k != "rows"}))
 
 
