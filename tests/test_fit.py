@@ -216,10 +216,14 @@ def test_fit_to_soft_sphere_simulation_recovers_rtm(full_size):
     from roughgas import simulate
     from roughgas.scenes import load_scene
 
-    N = 11025 if full_size else 1000
-    scene = load_scene("paper-fig1-rtm0.4").replace(**{
-        "particles.N": N, "protocol.duration": 15.0, "protocol.sample_interval": 0.25,
-        "protocol.equilibration_time": 5.0 if full_size else 1.0})
+    # CI: N = 400 for 30 time units, the soft-sphere shape (N = 400, phi = 0.34, 2 samples per
+    # chunk) that tests/test_simulate.py and tests/test_multistep.py compile too, so this test
+    # adds no simulator compilation. The fit's information grows with N x duration (independent
+    # particles, samples): 400 x 30 = 12000 against the former 1000 x 15 = 15000 particle time
+    # units, so its standard error is sqrt(15000 / 12000) = 1.1 times the former 0.009.
+    size = ({"particles.N": 11025, "protocol.duration": 15.0, "protocol.equilibration_time": 5.0} if full_size else
+            {"particles.N": 400, "protocol.duration": 30.0, "protocol.equilibration_time": 1.0, "numerics.chunk_time": 0.5})
+    scene = load_scene("paper-fig1-rtm0.4").replace(**size, **{"protocol.sample_interval": 0.25})
     sim = simulate.run(scene)
     run = F.RunData(sim.t, sim.T_tr, sim.T_rot, F.driven_params(scene), name="soft")
     res = F.fit(run, "rtm", "paper")

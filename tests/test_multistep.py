@@ -6,6 +6,7 @@ hand-built collision chains that defeat the window's bounds and must trigger the
 """
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -29,6 +30,13 @@ def _setup(position, velocity, spin, box, law, dt, capacity):
     params = ig.Params(law, 0.0, dt, K * dt)
     init, _ = ig.make_stepper(cfg)
     return cfg, params, jax.jit(init)(jnp.asarray(position), jnp.asarray(velocity), jnp.asarray(spin), params)
+
+
+#: The run-level tests: N = 400 of the demo scene at phi = 0.34 with 2 samples per chunk, the
+#: windowed shape tests/test_simulate.py and tests/test_fit.py compile too (chunk functions are
+#: cached per shape for the session; each compilation costs ~20 s of CPU, the runs ~1 s).
+RUN_BASE = {"particles.N": 400, "protocol.duration": 1.0, "protocol.equilibration_time": 0.5,
+            "protocol.sample_interval": 0.1, "protocol.initial_temperature": 1.5, "numerics.chunk_time": 0.2}
 
 
 def _batch(x):
@@ -112,17 +120,27 @@ def _cradle(gap_cd):
     return _setup(x, v, np.zeros(len(x)), box, law, 0.01 / 20, 5)
 
 
+@functools.lru_cache(maxsize=None)
+def _cradle_fns(cfg, n_steps):
+    """(window_try, window, n_steps uniform steps) of one Config, compiled once for both gaps
+    (same shapes; the parameters are arguments, not constants)."""
+    step = ig.make_stepper(cfg)[1]
+    return (jax.jit(lambda z, q: ms.window_try(cfg, z, q, n_steps)),
+            jax.jit(lambda z, q: ms.window(cfg, z, q, n_steps)),
+            jax.jit(lambda z, q: jax.lax.fori_loop(0, n_steps, lambda _, y: step(y, q), z)))
+
+
 @pytest.mark.parametrize("gap_cd, redo", [(0.001, True), (0.5, False)])
 def test_collision_chain_is_caught_and_redone(gap_cd, redo):
     """The uniform redo makes the window exact when the bounds fail; D's final velocity is the
     cradle's (~1, elastic smooth discs) only if it was hit. Tolerance as above (1e-9)."""
     cfg, params, s = _cradle(gap_cd)
     n_steps = 100
-    _, ok = jax.jit(lambda z: ms.window_try(cfg, z, params, n_steps))(s)
+    window_try, window, uniform = _cradle_fns(cfg, n_steps)
+    _, ok = window_try(s, params)
     assert bool(ok) is (not redo)
-    a = jax.jit(lambda z: ms.window(cfg, z, params, n_steps))(s)
-    step = ig.make_stepper(cfg)[1]
-    b = jax.jit(lambda z: jax.lax.fori_loop(0, n_steps, lambda _, y: step(y, params), z))(s)
+    a = window(s, params)
+    b = uniform(s, params)
     assert float(jnp.max(jnp.abs(a.position - b.position))) < 1e-9
     assert float(jnp.max(jnp.abs(a.velocity - b.velocity))) < 1e-9
     assert int(a.fallbacks) == int(redo)
@@ -155,9 +173,7 @@ def test_run_level_windowed_equals_uniform():
     were redone at most once (the lattice start)."""
     from roughgas.scenes import load_scene
 
-    base = {"particles.N": 400, "protocol.duration": 1.0, "protocol.equilibration_time": 0.5,
-            "protocol.sample_interval": 0.1, "protocol.initial_temperature": 1.5}
-    runs = {st: sim.run(load_scene("demo").replace(**base, **{"numerics.stepping": st})) for st in ("windowed", "uniform")}
+    runs = {st: sim.run(load_scene("demo").replace(**RUN_BASE, **{"numerics.stepping": st})) for st in ("windowed", "uniform")}
     w, u = runs["windowed"], runs["uniform"]
     np.testing.assert_allclose(w.T_tr, u.T_tr, rtol=1e-5)
     np.testing.assert_allclose(w.T_rot, u.T_rot, rtol=1e-5)
@@ -170,12 +186,14 @@ def test_run_level_windowed_equals_uniform():
 def test_run_switches_to_uniform_when_windows_would_hold_most_discs(monkeypatch):
     """With the threshold lowered below the measured need (~5% of the discs), the first chunk's
     peak exceeds it: the run continues with uniform steps, says so, and stays exact (elastic
-    smooth gas: energy within the velocity-Verlet bound 1e-3 of test_simulate)."""
+    smooth gas: energy within the velocity-Verlet bound 1e-3 of test_simulate). No
+    equilibration (the scene is the equilibration's elastic smooth gas): the first chunk is a
+    driven one of the shared windowed shape, and only the uniform continuation compiles."""
     from roughgas.scenes import load_scene
 
     monkeypatch.setattr(sim, "MAX_WINDOW_FRACTION", 0.01)
     scene = load_scene("demo").replace(**{
-        "particles.N": 400, "protocol.duration": 1.0, "protocol.equilibration_time": 0.5, "protocol.sample_interval": 0.1,
+        **RUN_BASE, "protocol.equilibration_time": 0.0, "protocol.initial_temperature": 1.0,
         "collision.normal_restitution": 1.0, "collision.max_tangential_restitution": -1.0,
         "collision.friction": "inf", "driving.xi0": 0.0})
     r = sim.run(scene)
@@ -189,11 +207,13 @@ def test_run_switches_to_uniform_when_windows_would_hold_most_discs(monkeypatch)
 def test_window_capacity_grows_after_overflow(monkeypatch):
     """A subsystem capacity of 8 discs (below the ~20-40 a window needs at N = 400): the
     overflowing windows are redone uniformly, the capacity grows after the first chunk, and the
-    run equals the uniform one (same tolerance as test_run_level_windowed_equals_uniform)."""
+    run equals the uniform one (same tolerance as test_run_level_windowed_equals_uniform: with
+    no equilibration here chaos has 1 time unit instead of 1.5 to amplify round-off). No
+    equilibration: the small capacities then compile only the driven chunk (the uniform one is
+    test_run_level_windowed_equals_uniform's compiled shape)."""
     from roughgas.scenes import load_scene
 
-    base = {"particles.N": 400, "protocol.duration": 1.0, "protocol.equilibration_time": 0.5,
-            "protocol.sample_interval": 0.1, "protocol.initial_temperature": 1.5}
+    base = {**RUN_BASE, "protocol.equilibration_time": 0.0}
     monkeypatch.setattr(sim, "DEFAULT_WINDOW_FRACTION", -56 / 400)  # ceil(-56) + 64 = 8 discs
     w = sim.run(load_scene("demo").replace(**base))
     u = sim.run(load_scene("demo").replace(**base, **{"numerics.stepping": "uniform"}))

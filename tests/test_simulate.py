@@ -1,9 +1,14 @@
 """The soft-sphere engine against conservation laws, kinetic theory and mean-field theory, its
 hard cases, determinism, checkpoint/resume, batching and the no-recompilation guarantee.
 
-Most tests share one compiled shape (N = 400 at phi = 0.34, batch of 1, sample_interval 0.5,
-chunk_time 5) so the module compiles the chunk functions once; parameters that are traced
-(r_n, r_t^m, mu, xi0, dt, seed, durations) vary freely between them.
+Most tests share one compiled shape (N = 400 at phi = 0.34, batch of 1, 2 samples per chunk:
+``SHARED_SHAPE``) so the module compiles the chunk functions once; parameters that are traced
+(r_n, r_t^m, mu, xi0, dt, seed, durations) vary freely between them. The chunk functions are
+cached per shape for the whole session, and tests/test_multistep.py and tests/test_fit.py run
+N = 400 at phi = 0.34 with 2 samples per chunk too, so the suite compiles this shape once (each
+compilation costs ~20 s of CPU; a run of 10 time units at N = 400 ~3 s).
+Tests that need their own shape skip the equilibration where it is not what they test (it
+is a second compiled function).
 """
 
 import math
@@ -32,7 +37,7 @@ def scene(**over):
         "protocol.equilibration_time": 1.0,
         "protocol.duration": 2.0,
         "protocol.sample_interval": 0.5,
-        "numerics.chunk_time": 5.0,
+        "numerics.chunk_time": 1.0,  # 2 samples per chunk: the shape shared with other modules
     }
     base.update(over)
     return load_scene("demo").replace(**base)
@@ -181,9 +186,14 @@ def test_resume_equals_uninterrupted(tmp_path, monkeypatch):
 
 def test_neighbor_overflow_recovered_with_same_answer():
     """A capacity of 1 neighbour per particle (~2.3 needed) overflows; the host loop grows it and
-    repeats the chunk. Extra candidate pairs add exact zeros, so the trajectory is the same."""
-    big = sim.run(scene())  # default capacity: the module's compiled shape
-    small = sim.run(scene(**{"numerics.neighbor_capacity": 1}))
+    repeats the chunk. Extra candidate pairs add exact zeros, so the trajectory is the same.
+
+    No equilibration: the overflow then happens in a driven chunk (kicks, sampling), and the
+    two capacities compile only that chunk function (the small one twice: before and after
+    the re-allocation) instead of the equilibration's too."""
+    no_eq = {"protocol.equilibration_time": 0.0}
+    big = sim.run(scene(**no_eq))  # default capacity: the module's compiled shape
+    small = sim.run(scene(**no_eq, **{"numerics.neighbor_capacity": 1}))
     assert small.info["neighbor_reallocations"] >= 1
     assert big.info["neighbor_reallocations"] == 0
     np.testing.assert_allclose(small.T_tr, big.T_tr, rtol=1e-12)
@@ -197,11 +207,14 @@ def test_batch_equals_individual_runs():
     (xi0 = 0.5 keeps T_eq below the initial T = 1 in both scenes, so the batch and the single
     runs choose the same kick interval and dt, checked first.) vmap reorders a few floating-point
     reductions, and the gas is chaotic (round-off grows ~ e^{lambda t}, lambda ~ a few nu):
-    measured 9e-10 relative after 2 time units; tolerance 1e-6.)"""
+    measured 9e-10 relative after 2 time units with the 1 time unit of equilibration before
+    them; tolerance 1e-6.) No equilibration here (the batch of 2 is its own compiled shape;
+    the equilibration would be a second compiled function): 2 time units of chaos instead of 3,
+    so the round-off grows less than measured, and the tolerance holds a fortiori."""
     a = scene(**{"collision.normal_restitution": 0.7, "protocol.seed": 1, "numerics.contact_time": 0.006,
-                 "driving.xi0": 0.5})
+                 "driving.xi0": 0.5, "protocol.equilibration_time": 0.0})
     b = scene(**{"collision.max_tangential_restitution": -0.2, "driving.xi0": 0.6, "protocol.seed": 2,
-                 "numerics.contact_time": 0.006})
+                 "numerics.contact_time": 0.006, "protocol.equilibration_time": 0.0})
     assert sim.prepare([a, b]) == sim.prepare([a]) == sim.prepare([b])
     batch = sim.run_batch([a, b])
     for one, sc in zip(batch, (a, b)):
@@ -247,9 +260,13 @@ def test_float32_is_refused_with_reason():
 
 
 def test_dense_elastic_gas_phi_07():
-    """phi = 0.7 (chi = 7.7, nu ~ 24): the engine keeps the energy and the overlap bound."""
+    """phi = 0.7 (chi = 7.7, nu ~ 24): the engine keeps the energy and the overlap bound.
+
+    The scene is the elastic smooth gas of the equilibration itself, so the equilibration is
+    skipped (it would be a second compiled function of this shape): the run starts from the
+    lattice and is checked from its first step."""
     r = sim.run(elastic(-1.0, **{"particles.area_fraction": 0.7, "protocol.duration": 0.5,
-                                 "protocol.equilibration_time": 0.25, "protocol.sample_interval": 0.05}))
+                                 "protocol.equilibration_time": 0.0, "protocol.sample_interval": 0.05}))
     e = total_energy(r)
     assert np.max(np.abs(e / e[0] - 1.0)) < 1e-3
     assert r.info["max_overlap"] < sim.MAX_OVERLAP
