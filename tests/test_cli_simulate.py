@@ -1,8 +1,10 @@
 """Tests of ``roughgas simulate``: the run directory it writes, its arguments, its errors.
 
 The plumbing is tested against a stand-in engine defined here (it records its call and
-returns a synthetic RunResult); the real soft-sphere engine runs once per session on a tiny
-scene (N = 64) and its files are checked for the required columns and keys.
+returns a synthetic RunResult); the real soft-sphere engine runs once per session on a small
+scene (N = 400 at phi = 0.34, 2 samples per chunk: the compiled shape tests/test_simulate.py,
+tests/test_multistep.py and tests/test_fit.py share, so the suite compiles it once) and its
+files are checked for the required columns and keys.
 """
 
 import importlib.util
@@ -113,10 +115,10 @@ def test_unknown_engine_is_one_line_with_a_suggestion(tmp_path, capsys):
 # ------------------------------------------------------------------------------------------
 
 HAVE_ENGINE = importlib.util.find_spec("roughgas.simulate") is not None
-TINY = """
+SCENE = """
 [particles]
-N = 64
-area_fraction = 0.2
+N = {N}
+area_fraction = {phi}
 [collision]
 normal_restitution = 0.9
 max_tangential_restitution = 0.4
@@ -129,6 +131,8 @@ seed = 3
 [numerics]
 steps_per_contact = 10
 """
+# duration 2 / 20 chunks = 0.1 per chunk: 2 samples of 0.05, the shared shape (module docstring)
+TINY = SCENE.format(N=400, phi=0.34)
 
 
 @pytest.fixture(scope="session")
@@ -157,7 +161,7 @@ def test_soft_engine_run_directory(soft_run):
     assert "particle_steps_per_s" in meta and meta["particle_steps_per_s"] > 0
     for key in STEADY_KEYS:
         assert math.isfinite(meta["steady"][key]), key
-    assert meta["seed"] == 3 and meta["scene"]["particles"]["N"] == 64
+    assert meta["seed"] == 3 and meta["scene"]["particles"]["N"] == 400
     assert {"constant", "paper"} <= set(meta["theory"])
     for key in ("dt", "k_n", "gamma_n", "k_t"):
         assert meta["contact"][key] > 0 if key != "k_t" else meta["contact"][key] >= 0, key
@@ -241,7 +245,8 @@ HAVE_DSMC = importlib.util.find_spec("roughgas.dsmc") is not None
 @pytest.mark.skipif(not HAVE_DSMC, reason="roughgas.dsmc is not installed")
 def test_free_cooling_run_with_dsmc_writes_haff_law(tmp_path, capsys):
     # xi0 = 0 is a valid scene; it used to crash after the whole run (T_tr / T^eq with T^eq = 0).
-    (tmp_path / "cool.toml").write_text(TINY.replace("[protocol]", "[driving]\nxi0 = 0.0\n[protocol]"))
+    cool = SCENE.format(N=64, phi=0.2)  # DSMC: a scene of its own (N = 64, phi = 0.2)
+    (tmp_path / "cool.toml").write_text(cool.replace("[protocol]", "[driving]\nxi0 = 0.0\n[protocol]"))
     out = tmp_path / "run"
     assert main(["simulate", str(tmp_path / "cool.toml"), "--out", str(out), "--engine", "dsmc", "--no-progress"]) == 0
     meta = json.loads((out / "meta.json").read_text())

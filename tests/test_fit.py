@@ -232,7 +232,9 @@ def test_fit_to_soft_sphere_simulation_recovers_rtm(full_size):
     # Tolerance: the MF theory's Gaussian closure overestimates the steady R by 2-3% even under
     # molecular chaos (docs/physics.md#beyond-the-mean-field; DSMC shows it too), and dR/dr_t = 1.43 R at r_t = 0.4, so
     # the fitted r_t^m is biased low by up to ~0.02; plus 3 standard errors of the fit (which
-    # count correlated samples via the statistical inefficiency). Measured at N = 1000:
-    # 0.394 +- 0.009 and 0.393 +- 0.009 (seeds 0, 1).
+    # count correlated samples via the statistical inefficiency). Measured at N = 1000 x 15
+    # time units: 0.394 +- 0.009 and 0.393 +- 0.009 (seeds 0, 1); at N = 400 x 30 (CI):
+    # 0.421 +- 0.013 and 0.379 +- 0.009 (seeds 0, 1; load ~9), i.e. within 1.6 and 2.4 se,
+    # inside the bound 0.02 + 3 se = 0.059 and 0.046.
     assert abs(res.estimates["rtm"] - 0.4) < 0.02 + 3 * se, (res.estimates, se)
     assert se < 0.05
