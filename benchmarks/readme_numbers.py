@@ -349,11 +349,12 @@ NUMBERS = [
            lambda: (*peer("ratio"), *peer("s_per_time_windowed"), *peer("s_per_time_lammps"),
                     peer("ours_psps")[1], *peer("lammps_psps")),
            lambda x: f"{x:.2f}" if x < 100 else sci(2)(x)),
-    Number(_S, "Re-run with the current engine at load {}-{} (`peer.json`, two timing rounds per scene): the wall-time "
+    Number(_S, "Re-run with the current engine at load {}-{} (`peer.json`, {} timing rounds per scene): the wall-time "
                "ratio LAMMPS / ours swings {}-{} from round to round; CPU seconds per unit of simulated time, "
                "LAMMPS over ours, {}-{} with the spring and {}-{} with the default `impulse_ratio` law",
-           lambda: (*peer_rerun("load"), *peer_rerun("wall"), *peer_rerun("cpu"), *peer_rerun("cpu_impulse")),
-           (".0f", ".0f", ".2f", ".2f", ".2f", ".2f", ".2f", ".2f")),
+           lambda: (*peer_rerun("load"), len(load_json(f"{SIMULATOR}/peer.json")["rows"][0]["timing_rounds"]),
+                    *peer_rerun("wall"), *peer_rerun("cpu"), *peer_rerun("cpu_impulse")),
+           (".0f", ".0f", "d", ".2f", ".2f", ".2f", ".2f", ".2f", ".2f")),
     Number(_S, "the uniform stepper alone runs at {}x LAMMPS per step. Windowed stepping costs {}x less than "
                "uniform at N = 11025, {}x at N = 1000",
            lambda: (peer("ratio_per_step")[1], windowed_gain(11025), windowed_gain(1000)), ".2g"),
