@@ -176,6 +176,18 @@ def peer_rerun(what: str) -> tuple[float, float]:
     return min(vals), max(vals)
 
 
+def peer_now() -> tuple[float, float]:
+    """min, max over scenes and both laws of the current run's (peer.json) median ratio LAMMPS / ours."""
+    data = load_json(f"{SIMULATOR}/peer.json")
+    vals = [r["ratio"] for r in data["rows"] + data["impulse_ratio_rows"]]
+    return min(vals), max(vals)
+
+
+def peer_now_scene(rows: str, scene: str) -> float:
+    """The current run's median ratio LAMMPS / ours for one scene: ``rows`` (spring) or ``impulse_ratio_rows``."""
+    return next(r["ratio"] for r in load_json(f"{SIMULATOR}/peer.json")[rows] if r["scene"] == scene)
+
+
 def peer_scene(scene: str, field: str) -> float:
     return row(f"{SIMULATOR}/peer_idle.json", scene=scene)[field]
 
@@ -340,11 +352,16 @@ NUMBERS = [
     Number(_M, "at mu = inf T_tr is within {}% of the closed form while R sits {}-{}% below it",
            lambda: (dsmc_mu_inf_T_err(), *dsmc_mu_inf_R_low()), pct(1)),
     # soft-sphere simulator against LAMMPS and its own stepping (benchmarks/simulator/*.json)
-    Number("Benchmarks", "windowed {}-{}x faster than LAMMPS per unit simulated time; compiled vmap batches "
-                         "{}x (B = 8), {}x (B = 64) sequential",
-           lambda: (*peer("ratio"), batch_speedup("windowed", 8), batch_speedup("windowed", 64)),
-           lambda x: f"{x:.1f}"),
-    Number(_S, "**{}-{}x faster than LAMMPS's single-thread granular pair style per unit of simulated time** "
+    Number("Benchmarks", "windowed {}-{}x faster than LAMMPS per unit simulated time (idle re-run; {}-{}x at engine "
+                         "7393bea); compiled vmap batches {}x (B = 8), {}x (B = 64) sequential",
+           lambda: (*peer_now(), *peer("ratio"), batch_speedup("windowed", 8), batch_speedup("windowed", 64)),
+           (".2f", ".2f", ".1f", ".1f", ".1f", ".1f")),
+    Number(_S, "LAMMPS / ours is {} (mu = 0.5) and {} (smooth) with the `cundall_strack` spring on both sides, "
+               "{} and {} with our default `impulse_ratio` law",
+           lambda: (peer_now_scene("rows", "paper-fig3-mu0.5"), peer_now_scene("rows", "paper-fig1-rtm-1"),
+                    peer_now_scene("impulse_ratio_rows", "paper-fig3-mu0.5"),
+                    peer_now_scene("impulse_ratio_rows", "paper-fig1-rtm-1")), ".2f"),
+    Number(_S, "{}-{}x faster than LAMMPS's single-thread granular pair style per unit of simulated time "
                "({}-{} wall s per time unit against {}-{}; {} effective particle-steps/s against {}-{})",
            lambda: (*peer("ratio"), *peer("s_per_time_windowed"), *peer("s_per_time_lammps"),
                     peer("ours_psps")[1], *peer("lammps_psps")),
