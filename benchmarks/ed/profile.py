@@ -21,12 +21,9 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import math
-import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine  # noqa: E402
-from speed import steady_start  # noqa: E402
+from speed import steady_start, timed_advance  # noqa: E402
 
 from roughgas import ed  # noqa: E402
 from roughgas import ed_kernel as K  # noqa: E402
@@ -74,12 +71,7 @@ def run(kern, plan, st, duration, profile=False, kicks=None, cell_side=None):
     if profile:
         prof = np.zeros((len(K.PROFILE_NAMES), 2), np.int64)
         kw["profile"] = prof
-    targets = np.arange(1, int(round(duration / 0.1)) + 1) * 0.1
-    load = os.getloadavg()[0]
-    w0, c0 = time.perf_counter(), time.thread_time()
-    out, _, _ = kern.advance(pos, vel, w, age, targets, **kw)
-    cpu, wall = time.thread_time() - c0, time.perf_counter() - w0
-    c = dict(zip(kern.COUNT_NAMES, (int(x) for x in counts)))
+    out, cpu, wall, load, c = timed_advance(kern, (pos, vel, w, age), duration, kw)
     r = dict(cpu_s=cpu, wall_s=wall, load1=load, T_tr=float(np.mean(out["T_tr"])),
              collisions_per_cpu_s=c["collisions"] / cpu, counts=c, final_pos_checksum=float(np.sum(pos)))
     if profile:

@@ -46,6 +46,17 @@ def steady_start(scene):
     return eng, plan, st
 
 
+def timed_advance(kern, state, duration, kw):
+    """``kern.advance`` of state (pos, vel, w, age; in place) through samples every 0.1 for ``duration``:
+    (samples, thread CPU s, wall s, load average before, the kernel's event counts by name)."""
+    targets = np.arange(1, int(round(duration / 0.1)) + 1) * 0.1
+    load = os.getloadavg()[0]
+    w0, c0 = time.perf_counter(), time.thread_time()
+    out, _, _ = kern.advance(*state, targets, **kw)
+    cpu, wall = time.thread_time() - c0, time.perf_counter() - w0
+    return out, cpu, wall, load, dict(zip(kern.COUNT_NAMES, (int(x) for x in kw["counts"])))
+
+
 def timed(plan, st, b, kicks, cell_side, duration):
     """One run of ``duration`` from the state; cell_side in mean spacings (None: the kernel's cells)."""
     s = plan.scenes[b]
@@ -59,12 +70,7 @@ def timed(plan, st, b, kicks, cell_side, duration):
               next_kick=0.0, local_cells=plan.local_cells, counts=counts, stats=stats)
     if cell_side is not None:
         kw["cell_side"] = cell_side * plan.box / math.sqrt(s.particles.N)
-    targets = np.arange(1, int(round(duration / 0.1)) + 1) * 0.1
-    load = os.getloadavg()[0]
-    w0, c0 = time.perf_counter(), time.thread_time()
-    out, _, _ = K.advance(pos, vel, w, age, targets, **kw)
-    cpu, wall = time.thread_time() - c0, time.perf_counter() - w0
-    c = dict(zip(K.COUNT_NAMES, (int(x) for x in counts)))
+    out, cpu, wall, load, c = timed_advance(K, (pos, vel, w, age), duration, kw)
     side = K.cell_size(s.particles.N, plan.box, 1.0) if cell_side is None else kw["cell_side"]
     return dict(kicks_per_mft=kicks, cell_side_spacings=side * math.sqrt(s.particles.N) / plan.box, duration=duration, cpu_s=cpu, wall_s=wall,
                 load1=load, T_tr=float(np.mean(out["T_tr"])), collisions_per_cpu_s=c["collisions"] / cpu,

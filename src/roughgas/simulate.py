@@ -57,10 +57,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import jax
-import jax.numpy as jnp
-
 from . import integrator as ig
+from ._pytree import stack  # noqa: F401  (public here too: batches of states)
 from ._validate import ParameterError
 from .contact import ContactLaw, contact_duration_factor, damping_ratio_from_restitution
 from .initial import lattice, mean_free_time, reference_temperature  # noqa: F401  (lattice: public here too)
@@ -200,11 +198,6 @@ def prepare(scenes) -> Plan:
         mean_free_time=t_mf,
         stepping=num.stepping,
     )
-
-
-def stack(trees):
-    """Stack a list of equal-structure pytrees along a new leading (batch) axis."""
-    return jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *trees)
 
 
 # ----------------------------------------------------------------------------- contact laws

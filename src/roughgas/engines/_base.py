@@ -26,14 +26,7 @@ import abc
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Sequence
 
-import jax
-import jax.numpy as jnp
 import numpy as np
-
-
-def stack_trees(trees):
-    """Stack a sequence of equal-structure pytrees (one per scene) along a new leading batch axis."""
-    return jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *trees)
 
 __all__ = ["Engine", "Plan", "REQUIRED_SAMPLES"]
 

@@ -23,7 +23,8 @@ import numpy as np
 from .. import dsmc as D
 from .._validate import ParameterError, check_range
 from ..scenes import SOFT_SPHERE_NUMERICS
-from ._base import Engine, Plan, stack_trees
+from .._pytree import stack as stack_trees
+from ._base import Engine, Plan
 from ._registry import register_engine
 
 __all__ = ["DSMC"]

@@ -29,7 +29,7 @@ from .. import neighbors as nb
 from .. import simulate as sim
 from .._config import JIT_OPTIONS
 from ..initial import initial_velocities, lattice
-from ._base import Engine, Plan, stack_trees
+from ._base import Engine, Plan
 from ._registry import register_engine
 
 
