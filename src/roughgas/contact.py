@@ -394,8 +394,45 @@ def _apse_time(law: ContactLaw):
     return 0.5 * theta / w0
 
 
+def _remaining_normal_impulse(law: ContactLaw, overlap, g_n, f_n):
+    """Normal impulse the free clipped spring-dashpot still delivers from (delta, delta' = g_n) [impulse].
+
+    m_eff delta'' = -k_n delta - gamma_n delta' runs until F_n = k_n delta + gamma_n delta' = 0,
+    at s_e from now; the impulse is m_eff (g_n - delta'(s_e)). With w0^2 = k_n / m_eff,
+    beta = gamma_n / (2 m_eff), T = w0^2 delta + 2 beta g_n (F_n / m_eff) and
+    S = (w0^2 - 2 beta^2) g_n - beta w0^2 delta, F_n(s) / m_eff = exp(-beta s) (T c(s) + S e(s))
+    and delta'(s) = exp(-beta s) (g_n c(s) - (beta g_n + w0^2 delta) e(s)), where c = cos(w s),
+    e = sin(w s) / w with w^2 = w0^2 - beta^2 (cosh, sinh for w^2 < 0; 1, s at w = 0); so s_e
+    solves e / c = -T / S. From first touch (delta = 0, g_n = v0) it gives (1 + r_n) m_eff v0.
+    0 where F_n = 0.
+    """
+    m_eff = 0.5 * law.mass
+    w0sq = law.normal_stiffness / m_eff
+    beta = law.normal_damping / (2.0 * m_eff)
+    wsq = w0sq - beta**2
+    tt = w0sq * overlap + 2.0 * beta * g_n
+    ss = (w0sq - 2.0 * beta**2) * g_n - beta * w0sq * overlap
+    scale = 1e-9 * w0sq
+    under = wsq > scale
+    over = wsq < -scale
+    w = jnp.sqrt(jnp.where(under, wsq, 1.0))
+    kap = jnp.sqrt(jnp.where(over, -wsq, 1.0))
+    pushing = f_n > 0
+    # underdamped: w s_e = atan2(T w, -S), in (0, pi) while T > 0
+    s_u = jnp.arctan2(tt * w, -ss) / w
+    # overdamped: tanh(kappa s_e) / kappa = -T / S (S < 0 once T > 0 along the slow mode)
+    x = jnp.where(ss < 0, -tt * kap / jnp.where(ss < 0, ss, -1.0), 1.0)
+    s_o = jnp.arctanh(jnp.clip(x, 0.0, 1.0 - 1e-15)) / kap
+    s_c = jnp.where(ss < 0, -tt / jnp.where(ss < 0, ss, -1.0), 0.0)
+    s_e = jnp.where(under, s_u, jnp.where(over, s_o, s_c))
+    c = jnp.where(under, jnp.cos(w * s_e), jnp.where(over, jnp.cosh(kap * s_e), 1.0))
+    e = jnp.where(under, jnp.sin(w * s_e) / w, jnp.where(over, jnp.sinh(kap * s_e) / kap, s_e))
+    v_end = jnp.exp(-beta * s_e) * (g_n * c - (beta * g_n + w0sq * overlap) * e)
+    return jnp.where(pushing, jnp.maximum(m_eff * (g_n - v_end), 0.0), 0.0)
+
+
 def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, lam_prev, h_prev,
-                   dt, overlap):
+                   dt, overlap, g_n):
     """F_t, lambda and H of the impulse_ratio law for one step (module docstring).
 
     lambda and H are set at first touch from the half-step (pre-contact) velocities, resolved
@@ -438,7 +475,21 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     # |lambda| <= mu holds analytically (r_t >= r_t^C); the clip removes round-off above mu
     lam0 = jnp.where(approach, jnp.clip(lam0, -law.friction, law.friction), 0.0)
     h0 = jnp.where(approach, -(1.0 - BUDGET_SLACK) * (1.0 - r_t**2) * 0.5 * m_t * g_ct_a**2, 0.0)
-    lam = jnp.clip(jnp.where(new, lam0, lam_prev), -law.friction, law.friction)
+    m_eff = 0.5 * law.mass
+    # the rule's tangential impulse J_t* = lambda (1 + r_n) m_eff g_n0 (at mu = inf -(1 + r_t) m_t g_ct0,
+    # whatever g_n0): the history slot holds what is left of it, R
+    # On the Coulomb branch (r_t = r_t^C < r_t^m) the rule's J_t is mu J_n whatever J_n turns out to
+    # be: R is unbounded (+-inf, so lambda = +-mu at every step; finite mu only, as r_t^C = inf at
+    # mu = inf)
+    coulomb = r_t < law.rule_max_tangential_restitution
+    j_t = jnp.where(coulomb, jnp.sign(lam0) * jnp.inf, lam0 * (1.0 + r_n) * m_eff * g_n0)
+    rest = jnp.where(new, jnp.where(approach & (lam0 != 0), j_t, 0.0), lam_prev)
+    # this step's ratio: what is left over the normal impulse still to come, J_rem (from the
+    # oscillator's state, ``_remaining_normal_impulse``) plus half of this sample (velocity Verlet
+    # applies it for dt centred on now); a sample that exceeds it is the last and delivers all of R
+    j_rem = _remaining_normal_impulse(law, overlap, g_n, f_n)
+    lam = rest / jnp.maximum(j_rem + 0.5 * f_n * dt, jnp.maximum(f_n * dt, 1e-300))
+    lam = jnp.clip(lam, -law.friction, law.friction)
     h = jnp.where(new, h0, h_prev)
     kick = lam * f_n * dt
     # slip along the kick before it (p < 0: the kick brakes) and the largest slip it may leave:
@@ -460,9 +511,9 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     b = kick * g_ct_half
     work = s * b + s * s * a
     f_t = s * lam * f_n
-    lam = jnp.where(contact, lam, 0.0)
+    rest = jnp.where(contact, rest - f_t * dt, 0.0)
     h = jnp.where(contact, h - work, 0.0)
-    return f_t, lam, h
+    return f_t, rest, h
 
 
 def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_prev, trial_prev, radius, dt, valid=True,
@@ -526,7 +577,7 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
     u_e = jnp.clip(trial_prev / jnp.where(ended, trial_prev - trial, 1.0), 0.0, 1.0)
     f_t = f_t + jnp.where(ended, (u_e - 0.5) * (-k_t * xi_prev), 0.0)
     f_t_ir, lam, h = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, xi_prev,
-                                    budget_prev, dt, overlap)
+                                    budget_prev, dt, overlap, g_n)
     ratio = law.tangential_model == _IMPULSE_RATIO
     f_t = jnp.where(ratio, f_t_ir, f_t)
     xi = jnp.where(ratio, lam, xi)
