@@ -152,6 +152,7 @@ BUDGET_SLACK = 0.1
 #: the tests measured no difference from braking fully (the known cross-term limitation of the
 #: module docstring is not cured by it).
 BRAKE_FRACTION = 0.25
+NORMAL_BOOST = 0.5
 
 #: Smallest normal restitution accepted: r_n -> 0 needs infinite damping (zeta ~ 1 / (2 sqrt(r_n))).
 MIN_NORMAL_RESTITUTION = 1e-3
@@ -394,45 +395,64 @@ def _apse_time(law: ContactLaw):
     return 0.5 * theta / w0
 
 
-def _remaining_normal_impulse(law: ContactLaw, overlap, g_n, f_n):
-    """Normal impulse the free clipped spring-dashpot still delivers from (delta, delta' = g_n) [impulse].
+def _remaining_normal_impulse(law: ContactLaw, overlap, g_n, f_n, a_c):
+    """Normal impulse the clipped spring-dashpot still delivers from (delta, delta' = g_n) [impulse].
 
-    m_eff delta'' = -k_n delta - gamma_n delta' runs until F_n = k_n delta + gamma_n delta' = 0,
-    at s_e from now; the impulse is m_eff (g_n - delta'(s_e)). With w0^2 = k_n / m_eff,
-    beta = gamma_n / (2 m_eff), T = w0^2 delta + 2 beta g_n (F_n / m_eff) and
-    S = (w0^2 - 2 beta^2) g_n - beta w0^2 delta, F_n(s) / m_eff = exp(-beta s) (T c(s) + S e(s))
-    and delta'(s) = exp(-beta s) (g_n c(s) - (beta g_n + w0^2 delta) e(s)), where c = cos(w s),
-    e = sin(w s) / w with w^2 = w0^2 - beta^2 (cosh, sinh for w^2 < 0; 1, s at w = 0); so s_e
-    solves e / c = -T / S. From first touch (delta = 0, g_n = v0) it gives (1 + r_n) m_eff v0.
-    0 where F_n = 0.
+    The pair's radial motion m_eff delta'' = -k_n delta - gamma_n delta' - m_eff a_c, with
+    a_c = g_t^2 / |r| the centrifugal acceleration of the orbiting pair (held at its present
+    value: it shortens grazing pulses), runs until F_n = k_n delta + gamma_n delta' = 0, at s_e
+    from now; the impulse is m_eff (g_n - delta'(s_e)) - m_eff a_c s_e. With y = delta + a_c / w0^2
+    the motion is the free oscillator: w0^2 = k_n / m_eff, beta = gamma_n / (2 m_eff),
+    y(s) = exp(-beta s) (y0 c(s) + (g_n + beta y0) e(s)), y'(s) = exp(-beta s) (g_n c(s) -
+    (beta g_n + w0^2 y0) e(s)), where c = cos(w s), e = sin(w s) / w with w^2 = w0^2 - beta^2
+    (cosh, sinh for w^2 < 0; 1, s at w = 0), and F_n / m_eff = w0^2 y + 2 beta y' - a_c. s_e: the
+    root without a_c (closed form: e / c = -T / S below) and two Newton steps. From first touch
+    at a_c = 0 it gives (1 + r_n) m_eff v0. 0 where F_n = 0.
     """
     m_eff = 0.5 * law.mass
     w0sq = law.normal_stiffness / m_eff
     beta = law.normal_damping / (2.0 * m_eff)
     wsq = w0sq - beta**2
-    tt = w0sq * overlap + 2.0 * beta * g_n
-    ss = (w0sq - 2.0 * beta**2) * g_n - beta * w0sq * overlap
+    y0 = overlap + a_c / w0sq
+    tt = w0sq * y0 + 2.0 * beta * g_n
+    ss = (w0sq - 2.0 * beta**2) * g_n - beta * w0sq * y0
     scale = 1e-9 * w0sq
     under = wsq > scale
     over = wsq < -scale
     w = jnp.sqrt(jnp.where(under, wsq, 1.0))
     kap = jnp.sqrt(jnp.where(over, -wsq, 1.0))
-    pushing = f_n > 0
-    # underdamped: w s_e = atan2(T w, -S), in (0, pi) while T > 0
+
+    def ce(t):
+        c = jnp.where(under, jnp.cos(w * t), jnp.where(over, jnp.cosh(kap * t), 1.0))
+        e = jnp.where(under, jnp.sin(w * t) / w, jnp.where(over, jnp.sinh(kap * t) / kap, t))
+        return c, e
+
+    def motion(t):
+        c, e = ce(t)
+        k = jnp.exp(-beta * t)
+        y = k * (y0 * c + (g_n + beta * y0) * e)
+        yd = k * (g_n * c - (beta * g_n + w0sq * y0) * e)
+        return y, yd
+
+    # underdamped: w s = atan2(T w, -S), in (0, pi) while T > 0
     s_u = jnp.arctan2(tt * w, -ss) / w
-    # overdamped: tanh(kappa s_e) / kappa = -T / S (S < 0 once T > 0 along the slow mode)
+    # overdamped: tanh(kappa s) / kappa = -T / S (S < 0 once T > 0 along the slow mode)
     x = jnp.where(ss < 0, -tt * kap / jnp.where(ss < 0, ss, -1.0), 1.0)
     s_o = jnp.arctanh(jnp.clip(x, 0.0, 1.0 - 1e-15)) / kap
     s_c = jnp.where(ss < 0, -tt / jnp.where(ss < 0, ss, -1.0), 0.0)
-    s_e = jnp.where(under, s_u, jnp.where(over, s_o, s_c))
-    c = jnp.where(under, jnp.cos(w * s_e), jnp.where(over, jnp.cosh(kap * s_e), 1.0))
-    e = jnp.where(under, jnp.sin(w * s_e) / w, jnp.where(over, jnp.sinh(kap * s_e) / kap, s_e))
-    v_end = jnp.exp(-beta * s_e) * (g_n * c - (beta * g_n + w0sq * overlap) * e)
-    return jnp.where(pushing, jnp.maximum(m_eff * (g_n - v_end), 0.0), 0.0)
+    s0 = jnp.where(under, s_u, jnp.where(over, s_o, s_c))
+    s_e = s0
+    for _ in range(2):
+        y, yd = motion(s_e)
+        f = w0sq * y + 2.0 * beta * yd - a_c
+        df = (w0sq - 4.0 * beta**2) * yd - 2.0 * beta * w0sq * y
+        s_e = jnp.clip(s_e - f / jnp.where(df < 0, df, -1.0), 0.0, s0)
+    _, v_end = motion(s_e)
+    return jnp.where(f_n > 0, jnp.maximum(m_eff * (g_n - v_end - a_c * s_e), 0.0), 0.0)
 
 
 def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, lam_prev, h_prev,
-                   dt, overlap, g_n):
+                   dt, overlap, g_n, g):
     """F_t, lambda and H of the impulse_ratio law for one step (module docstring).
 
     lambda and H are set at first touch from the half-step (pre-contact) velocities, resolved
@@ -481,15 +501,22 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     # On the Coulomb branch (r_t = r_t^C < r_t^m) the rule's J_t is mu J_n whatever J_n turns out to
     # be: R is unbounded (+-inf, so lambda = +-mu at every step; finite mu only, as r_t^C = inf at
     # mu = inf)
-    coulomb = r_t < law.rule_max_tangential_restitution
-    j_t = jnp.where(coulomb, jnp.sign(lam0) * jnp.inf, lam0 * (1.0 + r_n) * m_eff * g_n0)
-    rest = jnp.where(new, jnp.where(approach & (lam0 != 0), j_t, 0.0), lam_prev)
+    j_t = lam0 * (1.0 + r_n) * m_eff * g_n0
+    rest = jnp.where(new, jnp.where(approach, j_t, 0.0), lam_prev)
     # this step's ratio: what is left over the normal impulse still to come, J_rem (from the
     # oscillator's state, ``_remaining_normal_impulse``) plus half of this sample (velocity Verlet
     # applies it for dt centred on now); a sample that exceeds it is the last and delivers all of R
-    j_rem = _remaining_normal_impulse(law, overlap, g_n, f_n)
+    r2 = jnp.maximum(jnp.sum(r_ij * r_ij, axis=-1), 1e-300)
+    g_t = (r_ij[..., 0] * g[..., 1] - r_ij[..., 1] * g[..., 0]) / jnp.sqrt(r2)
+    j_rem = _remaining_normal_impulse(law, overlap, g_n, f_n, g_t**2 / jnp.sqrt(r2))
     lam = rest / jnp.maximum(j_rem + 0.5 * f_n * dt, jnp.maximum(f_n * dt, 1e-300))
+    # where R needs more than mu F_n (a sliding contact whose normal impulse falls short of the
+    # rule's), the normal force is raised with it, by at most NORMAL_BOOST (1 - r_n)
+    mu_f = jnp.where(jnp.isinf(law.friction), 1.0, law.friction)
+    boost = jnp.where(jnp.isinf(law.friction) | (law.friction <= 0), 1.0,
+                      jnp.clip(jnp.abs(lam) / mu_f, 1.0, 1.0 + NORMAL_BOOST * (1.0 - r_n)))
     lam = jnp.clip(lam, -law.friction, law.friction)
+    f_n = boost * f_n
     h = jnp.where(new, h0, h_prev)
     kick = lam * f_n * dt
     # slip along the kick before it (p < 0: the kick brakes) and the largest slip it may leave:
@@ -513,7 +540,7 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     f_t = s * lam * f_n
     rest = jnp.where(contact, rest - f_t * dt, 0.0)
     h = jnp.where(contact, h - work, 0.0)
-    return f_t, rest, h
+    return f_t, rest, h, boost
 
 
 def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_prev, trial_prev, radius, dt, valid=True,
@@ -576,12 +603,13 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
     ended = pulse_prev & (f_n <= 0) & safe
     u_e = jnp.clip(trial_prev / jnp.where(ended, trial_prev - trial, 1.0), 0.0, 1.0)
     f_t = f_t + jnp.where(ended, (u_e - 0.5) * (-k_t * xi_prev), 0.0)
-    f_t_ir, lam, h = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, xi_prev,
-                                    budget_prev, dt, overlap, g_n)
+    f_t_ir, lam, h, boost = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, xi_prev,
+                                    budget_prev, dt, overlap, g_n, g)
     ratio = law.tangential_model == _IMPULSE_RATIO
     f_t = jnp.where(ratio, f_t_ir, f_t)
     xi = jnp.where(ratio, lam, xi)
     budget = jnp.where(ratio, h, 0.0)
+    f_n = jnp.where(ratio, boost * f_n, f_n)
     force = -f_n[..., None] * n + f_t[..., None] * t
     torque = radius * f_t
     return PairForces(force=force, torque=torque, xi=xi, budget=budget, overlap=overlap, normal_trial=trial,
