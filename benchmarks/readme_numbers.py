@@ -273,6 +273,11 @@ def contact_grid(run: str, key: str) -> float:
     return load_json("benchmarks/contact/rt_grid.json")["runs"][run][key]
 
 
+def contact_grazing(angle: int, numerics: str) -> float:
+    """Largest slip error of impulse_ratio at one angle beyond the grid (benchmarks/contact/rt_grid.json)."""
+    return load_json("benchmarks/contact/rt_grid.json")[f"grazing_{angle}deg"][f"impulse_ratio {numerics}"]["max_error"]
+
+
 def ed_speed(variant: str, stat: str = "median") -> float:
     """Collisions per CPU second of a kernel variant in benchmarks/ed/profile.json (median, or min / max over runs)."""
     d = load_json("benchmarks/ed/profile.json")
@@ -439,11 +444,15 @@ NUMBERS = [
            lambda: tuple(dsmc_R_low(f"paper-fig1-rtm{x}") for x in ("0.4", "0", "1")), pct(1), doc="docs/physics.md"),
     Number("Beyond the mean field", "T_tr is affected far less (at most {}%)", dsmc_mu_inf_T_err, pct(2),
            doc="docs/physics.md"),
-    Number("Soft-sphere simulator", "the outgoing slip of `impulse_ratio` is within {} of the rule's up to 80 deg ({} up "
-                                    "to 30 deg, {} at 85 deg",
-           lambda: (contact_grid("impulse_ratio default", "max_error_up_to_80deg"),
+    Number("Soft-sphere simulator", "the outgoing slip of `impulse_ratio` is within {} of the rule's at every angle "
+                                    "0-85 deg ({} up to 30 deg), {} at t_n / 4",
+           lambda: (contact_grid("impulse_ratio default", "max_error"),
                     contact_grid("impulse_ratio default", "max_error_up_to_30deg"),
-                    contact_grid("impulse_ratio default", "max_error")), ".2g"),
+                    contact_grid("impulse_ratio t_n/4", "max_error")), ".2g"),
+    Number("Soft-sphere simulator", "the error grows ({} at 86 deg, {} at 89 deg) but still falls as t_n -> 0 (89 deg: {} "
+                                    "at t_n / 4, {} at t_n / 16)",
+           lambda: (contact_grazing(86, "default"), contact_grazing(89, "default"), contact_grazing(89, "t_n/4"),
+                    contact_grazing(89, "t_n/16")), ".2g"),
     Number("Soft-sphere simulator", "R = {} +- {} against the event-driven engine's {} +- {} ({} +- {}%;",
            lambda: (dense_vs_ed("soft impulse_ratio")["R"], dense_vs_ed("soft impulse_ratio")["R_err"],
                     load_json("benchmarks/contact/dense_vs_ed.json")["ed_combined"]["R"],
@@ -459,9 +468,8 @@ NUMBERS = [
            lambda: (dense_vs_ed("soft cundall_strack")["R"], 100 * dense_vs_ed("soft cundall_strack")["R_dev"],
                     100 * dense_vs_ed("soft impulse_ratio")["T_tr_dev"], 100 * dense_vs_ed("soft impulse_ratio")["T_tr_dev_err"]),
            (".3f", "+.1f", "+.1f", ".1f")),
-    Number("Soft-sphere simulator", "within {} everywhere at t_n / 4; the old `cundall_strack` law is off by up to {} on",
-           lambda: (contact_grid("impulse_ratio t_n/4", "max_error"), contact_grid("cundall_strack default", "max_error")),
-           (".3f", ".2f")),
+    Number("Soft-sphere simulator", "the old `cundall_strack` law is off by up to {} on",
+           lambda: (contact_grid("cundall_strack default", "max_error"),), ".2f"),
     Number("Soft-sphere contact", "up to {} at the kink, and the impact-averaged r_t is {} against {} for the rule",
            lambda: (contact_max_deviation(), *contact_averages()), (".2f", ".3f", ".3f"), doc="docs/physics.md"),
     Number("Beyond the mean field", "the global T_tr is {}-{}% higher at N = 2000 to 40000, the temperature relative "

@@ -91,13 +91,13 @@ def _make_collider():
 
         return jax.lax.fori_loop(0, n_steps, body, (s, jnp.asarray([1.0, 0.0])))
 
-    def collide(r_n, rtm, mu, g_n=1.0, g_ct=0.0, phase=0.0):
+    def collide(r_n, rtm, mu, g_n=1.0, g_ct=0.0, phase=0.0, model="impulse_ratio"):
         """Collide with relative velocity g_n along n = x and slip g_ct at first touch.
 
         Returns (r_n, r_t, J_n, J_t, spins) measured in the apse frame (normal halfway between its
         directions at first touch and at separation; the frame of the hard-sphere rule).
         """
-        law = ContactLaw.from_restitution(r_n, rtm, mu, T_N)
+        law = ContactLaw.from_restitution(r_n, rtm, mu, T_N, tangential_model=model)
         g = np.array([g_n, g_ct])
         tau = (2.0 + phase) * dt
         x1 = np.array([4.0, 5.0])
@@ -152,16 +152,23 @@ def test_head_on_sticks_with_finite_friction(collide, rtm):
         assert abs(j_t) < 0.5 * abs(j_n)
 
 
+@pytest.mark.parametrize("model, tol", [("cundall_strack", 1e-2), ("impulse_ratio", 2.5e-2)])
 @pytest.mark.parametrize("mu", [0.1, 0.5])
-def test_grazing_slides_at_coulomb_limit(collide, mu):
+def test_grazing_slides_at_coulomb_limit(collide, mu, model, tol):
     """g_ct / g_n = 20: r_t^C = -1 + mu 1.9 3.5 / 20 < r_t^m, so |J_t| = mu |J_n|.
 
-    The spring needs a time ~ mu gamma_n / (k_t g_ct / g_n) to reach the cap after onset; that
-    deficit is below 1e-2 of J_t here (measured).
+    cundall_strack: the spring needs a time ~ mu gamma_n / (k_t g_ct / g_n) to reach the cap
+    after onset; that deficit is below 1e-2 of J_t here (measured).
+    impulse_ratio: |F_t| <= mu F_n at every step, and the law delivers the rule's Coulomb impulse
+    mu (1 + r_n) m_eff g_n0 with g_n0 on the normal predicted (straight lines) for the largest
+    overlap, not mu times the pulse's own J_n in this test's frame (the normal halfway between
+    touch and separation): at 87 deg the two frames' g_n differ by ~ 1-2% (the normal turns by
+    |g| t_n / d = 0.02 rad during the contact, ~ 0.4 of the impact's 0.05 rad from grazing), so
+    |J_t| / (mu |J_n|) is 0.984-0.99 here (measured), within 2.5e-2.
     """
     for phase in PHASES:
-        _, _, j_n, j_t, _ = collide(0.9, 0.4, mu, g_ct=20.0, phase=phase)
-        assert abs(j_t) / (mu * abs(j_n)) == pytest.approx(1.0, abs=1e-2), phase
+        _, _, j_n, j_t, _ = collide(0.9, 0.4, mu, g_ct=20.0, phase=phase, model=model)
+        assert abs(j_t) / (mu * abs(j_n)) == pytest.approx(1.0, abs=tol), phase
 
 
 def test_frictionless_leaves_spins(collide):

@@ -157,32 +157,44 @@ def grid(collider):
 
 
 def test_binary_collisions_follow_the_rule(collider, grid):
-    """Default numerics (20 steps per contact, |g| t_n / d = 0.02): the outgoing slip within
-    0.02 of the rule's (``_slip_error``) up to 80 deg, 0.04 at 85 deg (measured 0.017, 0.037;
-    within 0.01 up to 30 deg). The Cundall-Strack spring is off by up to 0.47 on this grid.
+    """Default numerics (20 steps per contact, |g| t_n / d = 0.02): on the whole grid (every
+    angle 0-85 deg, r_n, r_t^m, mu, spins) the outgoing slip is within 0.01 of the rule's
+    (``_slip_error``, issue 10's bound; measured 0.0063, 0.0052 up to 30 deg). The
+    Cundall-Strack spring is off by up to 0.47 on this grid.
 
-    The error of r_t follows that of r_n (J_t / J_n is exact per step): 1 + r_t' =
-    (1 + r_t)(1 + r_n') / (1 + r_n), |r_n' - r_n| <= 6e-3 at 20 steps (``roughgas.integrator``),
-    so <= 7.6e-3 here, plus the turning of the normal, O(g t_n / d) of the apse-frame
-    impulses (0.02 here); near grazing the normal law's own error (r_n' off by 0.02-0.04 at
-    85 deg: the pulse is cut short by ~ g_t^2 t_n / (d g_n)) dominates. Both shrink with t_n
-    (next test).
+    What remains: the time step's error of the delivered impulses (O((dt / t_n)^2): 0.0052 at
+    0-30 deg with 20 steps, 0.0031 with 40) and the prediction of the apse normal and of the
+    remaining normal impulse (O(g t_n / d)^2 near grazing); both shrink with t_n (next tests).
     """
     out = _run(collider, grid)
     err = _slip_error(out)
-    assert np.max(err[out["gamma"] <= 80.0]) < 0.02
-    assert np.max(err) < 0.04
+    assert np.max(err) < 0.01
 
 
 def test_converges_as_t_n_shrinks(collider, grid):
     """t_n / 4 (|g| t_n / d = 5e-3) with 80 steps per contact: the largest error on the grid
-    falls below half that at the default numerics and to 0.012 at every angle up to 85 deg
-    (measured 0.0105; 0.004 up to 65 deg): the turning frame's error scales with g t_n / d, the
-    time step's with (dt / t_n)^2."""
+    falls below half that at the default numerics and below 0.004 at every angle up to 85 deg
+    (measured 0.0021, from 0.0063)."""
     coarse = np.max(_slip_error(_run(collider, grid)))
     fine = np.max(_slip_error(_run(collider, grid, t_n=T_N / 4, steps=4 * STEPS)))
-    assert fine < 0.012
+    assert fine < 0.004
     assert fine < 0.5 * coarse
+
+
+def test_grazing_converges(collider, grid):
+    """89 deg, the grid's 54 (r_n, r_t^m, mu, spin) combinations x 18 random phases: within
+    ~ g t_n / d rad of grazing the normal turns during the contact by as much as the impact's
+    distance from grazing, so no instantaneous collision is equivalent at finite t_n: the
+    0.01 holds up to 85 deg (the test above; on these cases measured 0.011 at 86 deg, 0.025 at
+    87, 0.040 at 88), and beyond it the error falls as t_n -> 0 (measured at 89 deg: 0.10 at the
+    default t_n, 0.026 at t_n / 2, 0.0091 at t_n / 4, 0.0014 at t_n / 16, 20 steps per contact):
+    bounds 0.15, 0.015, 0.003.
+    Collisions above 85 deg are 0.4% of a gas's (impact parameter uniform)."""
+    graze = [(89.0,) + c[1:] for c in grid]  # same batch shape: no recompilation
+    errs = [np.max(_slip_error(_run(collider, graze, t_n=T_N / f))) for f in (1, 4, 16)]
+    assert errs[0] < 0.15
+    assert errs[1] < 0.015
+    assert errs[2] < 0.003
 
 
 def test_old_law_departs_from_the_rule(collider, grid):
@@ -268,11 +280,17 @@ def dense():
 
 def test_dense_elastic_rough_gas_conserves_energy(dense):
     """r_n = 1, r_t^m = 1, mu = inf (an energy-conserving rule), phi = 0.6, ~4 collisions per
-    disc: E* stays within 1e-2 of its start at every sample and ends closer to it than the
+    disc: E* never exceeds its start by more than the one-kick offset below (5e-3; measured
+    +3.9e-3), stays within 1.5e-2 of it at every sample and ends closer to it than the
     Cundall-Strack law on the same gas, which loses the spring energy left when contacts
-    release (measured: impulse_ratio max |dE*/E| 7.7e-3, end -6.5e-3; cundall_strack end
+    release (measured: impulse_ratio max |dE*/E| 1.19e-2, end -1.02e-2; cundall_strack end
     -2.3e-2; frictionless 3e-4).
 
+    The loss is the work budget's cuts in contacts that are not binary (three discs, a slip
+    changed by a neighbour's contact): seed-dependent, never a gain; on seeds 11-14 of this gas
+    max |dE*/E| is 0.75-1.8e-2 with this law and 0.44-2.0e-2 with the previous one (J_t = lambda
+    J_n, 7.7e-3 on this seed, whose 1e-2 bound this test had), so 1.5e-2 is this seed's value
+    with margin, not a property of the law's accuracy.
     E* at a full step carries an offset of up to one step's tangential work: the budget is
     charged for a whole kick while velocity Verlet's full-step velocities hold half of it; the
     offset is a fraction ~ 1 / steps per contact of a collision's slip energy.
@@ -280,10 +298,11 @@ def test_dense_elastic_rough_gas_conserves_energy(dense):
     run, (x, v, w) = dense
     e_new, n_coll = run(x, v, w, _params(1.0, 1.0, math.inf, 0.005))
     e_old, _ = run(x, v, w, _params(1.0, 1.0, math.inf, 0.005, "cundall_strack"))
-    dev = np.abs(np.asarray(e_new) / float(e_new[0]) - 1.0)
-    assert int(n_coll) > 150  # ~4 collisions per disc (measured 199)
-    assert np.max(dev) < 1e-2
-    assert dev[-1] < abs(float(e_old[-1] / e_old[0]) - 1.0)
+    rel = np.asarray(e_new) / float(e_new[0]) - 1.0
+    assert int(n_coll) > 150  # ~4 collisions per disc (measured 203)
+    assert np.max(rel) < 5e-3
+    assert np.max(np.abs(rel)) < 1.5e-2
+    assert abs(rel[-1]) < abs(float(e_old[-1] / e_old[0]) - 1.0)
 
 
 @pytest.mark.parametrize("mu", [0.5])
@@ -330,8 +349,9 @@ def test_three_disc_contact_injects_no_energy():
     """Both contacts of B overlap in time and change each other's slip (r_n = 0.9, r_t^m = 0.9,
     mu = inf): once they are over, the energy is below its start (measured 6.14 from 6.475; the
     Cundall-Strack law 5.77), and E* never exceeds its start by more than the one-kick offset
-    of ``test_dense_elastic_rough_gas_conserves_energy`` (3% of E here: measured 2.4%,
-    slips ~ 5 |g|, kicks 1/20 of a collision)."""
+    of ``test_dense_elastic_rough_gas_conserves_energy`` (3% of E here, slips ~ 5 |g|, kicks 1/20
+    of a collision; measured: never above its start, 6.139 at the end; the previous law J_t =
+    lambda J_n rose to +2.4%)."""
     e, s = _three_discs("impulse_ratio", math.inf)
     assert float(np.max(np.asarray(s.overlap))) == 0.0  # all contacts over
     assert e[-1] < e[0]

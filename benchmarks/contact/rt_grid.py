@@ -17,7 +17,8 @@ apse frame), per angle.
 
 ``convergence``: the impulse_ratio law at other numerics (t_n / f, steps per contact), which
 separates the time step's error (more steps at the same t_n) from the contact time's (smaller
-t_n at the same steps). ``grazing_89deg``: the same 972 cases at 89 deg.
+t_n at the same steps). ``grazing_86deg`` ... ``grazing_89deg``: the same 972 cases at 86-89 deg,
+at the default numerics and at t_n / 2, t_n / 4 (20 and 80 steps), t_n / 16.
 """
 
 from __future__ import annotations
@@ -64,14 +65,17 @@ def _summary(out, cases, t_n, steps):
 
 #: impulse_ratio at other numerics: which part of the error is the time step's (steps per contact
 #: at fixed t_n) and which the contact time's (t_n at fixed steps per contact)
-CONVERGENCE = ((1, 40), (1, 80), (2, 20), (3, 20), (3, 40), (4, 20), (8, 20))
+CONVERGENCE = ((1, 40), (1, 80), (2, 20), (3, 20), (3, 40), (4, 20), (8, 20), (16, 20))
+#: beyond the grid's 85 deg: the same cases at these angles and numerics (t_n / f, steps per contact)
+GRAZING_ANGLES = (86.0, 87.0, 88.0, 89.0)
+GRAZING_NUMERICS = (("default", 1, 20), ("t_n/2", 2, 20), ("t_n/4", 4, 20), ("t_n/4, 80 steps", 4, 80),
+                    ("t_n/16", 16, 20))
 
 
 def main():
     col = T._collider(None)
     cases = T._cases(np.random.default_rng(3), T.ANGLES, 3, (0.5, 0.9), (-0.5, 0.4, 0.9), (0.1, 0.5, math.inf))
-    result = {"cases": len(cases), "angles_deg": [float(a) for a in T.ANGLES], "runs": {}, "convergence": {},
-              "grazing_89deg": {}}
+    result = {"cases": len(cases), "angles_deg": [float(a) for a in T.ANGLES], "runs": {}, "convergence": {}}
     cols = {"gamma_deg": T.ANGLES}
     for model in ("impulse_ratio", "cundall_strack"):
         for label, t_n, steps in (("default", T.T_N, T.STEPS), ("t_n/4", T.T_N / 4, 4 * T.STEPS)):
@@ -83,14 +87,16 @@ def main():
         key = f"impulse_ratio t_n/{f} {steps} steps"
         result["convergence"][key] = _summary_frames(col, cases, T.T_N / f, steps)
         print(key, {k: v for k, v in result["convergence"][key].items() if "by_angle" not in k and k != "impulse_frame"})
-    # the same 972 cases (spins, mu, r_n, r_t^m, phases) at 89 deg: same shapes, no recompilation
-    grazing = [(89.0,) + c[1:] for c in cases]
-    for label, t_n, steps in (("default", T.T_N, T.STEPS), ("t_n/4", T.T_N / 4, 4 * T.STEPS)):
-        key = f"impulse_ratio {label}"
-        r = _summary_frames(col, grazing, t_n, steps)
-        r["impulse_frame"] = {k: v for k, v in r["impulse_frame"].items() if "by_angle" not in k}
-        result["grazing_89deg"][key] = {k: v for k, v in r.items() if "by_angle" not in k}
-        print("89 deg", key, result["grazing_89deg"][key])
+    # the same 972 cases (spins, mu, r_n, r_t^m, phases) at 86-89 deg: same shapes, no recompilation
+    for angle in GRAZING_ANGLES:
+        grazing = [(angle,) + c[1:] for c in cases]
+        result[f"grazing_{angle:.0f}deg"] = {}
+        for label, f, steps in GRAZING_NUMERICS:
+            key = f"impulse_ratio {label}"
+            r = _summary_frames(col, grazing, T.T_N / f, steps)
+            r["impulse_frame"] = {k: v for k, v in r["impulse_frame"].items() if "by_angle" not in k}
+            result[f"grazing_{angle:.0f}deg"][key] = {k: v for k, v in r.items() if "by_angle" not in k}
+            print(f"{angle:.0f} deg", key, result[f"grazing_{angle:.0f}deg"][key])
     write_bytes_atomic(HERE / "rt_grid.json", (json.dumps(result, indent=1) + "\n").encode())
     write_csv_atomic(HERE / "rt_grid.csv", cols)
 
@@ -103,7 +109,7 @@ def main():
     for key, mk in (("impulse_ratio default", "o-"), ("impulse_ratio t_n/4", "x-"),
                     ("cundall_strack default", "s--"), ("cundall_strack t_n/4", "d--")):
         ax.semilogy(T.ANGLES, result["runs"][key]["max_error_by_angle"], mk, ms=4, label=key)
-    for key, mk in (("impulse_ratio t_n/1 40 steps", ":"), ("impulse_ratio t_n/3 40 steps", "-.")):
+    for key, mk in (("impulse_ratio t_n/1 40 steps", ":"), ("impulse_ratio t_n/2 20 steps", "-.")):
         ax.semilogy(T.ANGLES, result["convergence"][key]["max_error_by_angle"], mk, lw=1, label=key)
     ax.axhline(0.01, color="k", lw=0.8)
     ax.set_xlabel("impact angle gamma [deg]")

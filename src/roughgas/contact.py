@@ -30,20 +30,35 @@ For small damping r_n = exp(-pi zeta) = exp(-beta t_n) as in the unclipped law; 
 unclipped law, every r_n in (0, 1] is reached (overdamped for r_n < exp(-2) = 0.135; r_n -> 0
 needs zeta -> inf). ``test_contact.py`` checks this against an independent ODE solution.
 
-Tangential, ``tangential_model = "impulse_ratio"`` (the default; ``TANGENTIAL_MODELS``): the
-tangential force is proportional to the normal force actually applied,
+Tangential, ``tangential_model = "impulse_ratio"`` (the default; ``TANGENTIAL_MODELS``): each
+contact delivers the tangential impulse of the hard-sphere rule, in proportion to the normal force:
 
-    F_t = s lambda F_n,        lambda = -2 eta g_ct0 / ((1 + r_n) g_n0),   s in [0, 1],
+    J_t* = lambda (1 + r_n) m_eff g_n0,    lambda = -2 eta g_ct0 / ((1 + r_n) g_n0),
 
-with lambda fixed at first touch from the approach velocities (g_n0 > 0, g_ct0, resolved on
-the normal the pair will have at its largest overlap, ``_impulse_ratio``) and the rule's
-r_t = min(r_t^C, r_t^m), eta = q (1 + r_t) / (2 (1 + q)) (``roughgas.collision``). Then
-J_t / J_n = lambda at every step, whatever the shape of F_n(t), so an isolated collision
-returns g_ct' = -r_t' g_ct0 with 1 + r_t' = (1 + r_t)(1 + r_n') / (1 + r_n): the error of r_t
-is that of the normal restitution r_n' (second order in dt / t_n, see ``roughgas.integrator``).
-|lambda| <= mu because r_t >= r_t^C (at r_t = r_t^C, |lambda| = mu exactly), so
-|F_t| <= mu F_n at every step; lambda = 0 for mu = 0, r_t = -1 or a contact that starts
-without approach (g_n0 <= 0).
+fixed at first touch from the approach velocities (g_n0 > 0, g_ct0, resolved on the normal the
+pair will have at its largest overlap, ``_impulse_ratio``), with the rule's r_t = min(r_t^C, r_t^m),
+eta = q (1 + r_t) / (2 (1 + q)) (``roughgas.collision``); at mu = inf J_t* = -(1 + r_t^m) m_t g_ct0
+whatever g_n0, on the Coulomb branch (r_t = r_t^C) |J_t*| = mu (1 + r_n) m_eff g_n0. The history
+slot holds what is left of it, R (R = J_t* at touch), and each step applies
+
+    F_t = s lambda_k F_n,    lambda_k = clip(R / max(J_rem + F_n dt / 2, F_n dt), -mu, mu),
+
+J_rem the normal impulse the pulse still delivers from the present (delta, g_n), predicted in
+closed form for the spring-dashpot with the orbiting pair's centrifugal acceleration g_t^2 / |r|
+(``_remaining_normal_impulse``): in a head-on collision lambda_k = lambda at every step; at
+grazing incidence the pulse is shorter than the spring-dashpot alone would make it, and lambda_k
+follows, so the whole J_t* is delivered (an impulse tied to J_n, J_t = lambda J_n, carried the
+normal law's grazing error of r_n, 0.04 at 85 deg, into r_t). A sample exceeding J_rem is the
+last and delivers all of R; |F_t| <= mu F_n at every step. Where R needs more than mu F_n (a
+sliding contact whose normal pulse falls short of the rule's (1 + r_n) m_eff g_n0, its r_n' < r_n
+at grazing incidence), the applied normal force is raised by the factor |R| / (mu J_rem) (capped
+at 1 + NORMAL_BOOST (1 - r_n): none for r_n = 1, mu = inf or mu = 0), so that J_t = mu J_n still
+holds step by step. R = 0 for mu = 0, r_t = -1 or a contact that starts without approach
+(g_n0 <= 0); a smooth or an elastic perfectly rough pair (r_n = 1) has no boost, so the
+conservative limits are the plain spring with the rule's tangential impulse. An isolated
+binary collision thus returns the rule's g_ct' up to the prediction of the apse normal and of
+J_rem (O(dt^2) and O((g t_n / d)^2); benchmarks/contact/rt_grid: within 0.0063 of the rule at
+every angle 0-85 deg at the default numerics).
 
 s < 1 only in contacts that are not binary (three discs, enduring contacts, slip changed by
 another contact). The kick I = F_t dt of one step changes the pair's kinetic energy by
@@ -68,9 +83,11 @@ Hence
   a contact's own kick, not the cross terms with other kicks on the same disc in the same
   step; and at a full step velocity Verlet's velocities hold half of the last kick while H is
   charged for all of it, so E* sampled there carries an offset of up to one kick's work
-  (measured: an undriven elastic rough gas at phi = 0.6 keeps E* within 7.7e-3, ending at
-  -6.5e-3, where the Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E* never rises between
-  samples; ``tests/test_impulse_ratio.py``). ``integrator.energy`` reports max(H, 0) as the
+  (measured: an undriven elastic rough gas at phi = 0.6 never rises above its start by more
+  than 3.9e-3 and keeps E* within 1.19e-2, ending at -1.02e-2 (a loss: the budget's cuts in
+  contacts that are not binary), where the Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E*
+  never rises between samples; a hand-built three-disc event never rises above its start;
+  ``tests/test_impulse_ratio.py``). ``integrator.energy`` reports max(H, 0) as the
   tangential part of the elastic energy.
 
 Tangential, ``tangential_model = "cundall_strack"`` (LAMMPS/DEM codes' spring, kept for
@@ -96,7 +113,8 @@ slip), giving g_ct' = -cos(w_t t_f) g_ct with w_t = sqrt(k_t / m_t); hence
   g t_n / d = 0.01. Both vanish only as t_n -> 0.
 
 Both laws share the per-pair history slots of ``integrator.State``: ``xi`` holds the spring
-displacement (cundall_strack) or lambda (impulse_ratio), ``budget`` holds H (impulse_ratio;
+displacement (cundall_strack) or the tangential impulse still to deliver, R (impulse_ratio),
+``budget`` holds H (impulse_ratio;
 0 for cundall_strack). The model is a traced field of ``ContactLaw``, so a vmapped batch may
 mix the two laws without recompiling (both are evaluated, one is selected per pair).
 
@@ -152,6 +170,13 @@ BUDGET_SLACK = 0.1
 #: the tests measured no difference from braking fully (the known cross-term limitation of the
 #: module docstring is not cured by it).
 BRAKE_FRACTION = 0.25
+#: impulse_ratio: the normal force of a sliding contact may be raised by at most NORMAL_BOOST (1 - r_n)
+#: of itself to deliver the rule's Coulomb impulse (module docstring). A binary contact needs a few
+#: percent at grazing incidence (its pulse falls 2-4% short at r_n = 0.5, 85 deg). The extra normal
+#: impulse, at most B (1 - r_n)(1 + r_n) m_eff g_n0 (B = NORMAL_BOOST), acting on a pair receding at
+#: most at r_n g_n0 adds at most B (1 - r_n^2) r_n m_eff g_n0^2 = 2 B r_n of the dashpot's loss
+#: (1 - r_n^2) m_eff g_n0^2 / 2: with B = 0.5 a boosted binary contact still dissipates, and the boost
+#: vanishes with the dissipation (r_n = 1).
 NORMAL_BOOST = 0.5
 
 #: Smallest normal restitution accepted: r_n -> 0 needs infinite damping (zeta ~ 1 / (2 sqrt(r_n))).
@@ -356,7 +381,8 @@ class PairForces(eqx.Module):
         force: force on particle i [force], shape (..., 2) (minus it on j).
         torque: torque on each of i and j about z [force length].
         xi: tangential history after this step (0 outside contact): spring displacement
-            [length] (cundall_strack) or the force ratio lambda (impulse_ratio).
+            [length] (cundall_strack) or the tangential impulse still to deliver, R [impulse]
+            (impulse_ratio).
         budget: work budget H after this step [energy] (impulse_ratio; 0 otherwise).
         overlap: delta = 2a - |r_ij| [length] (<= 0 when apart; exactly 0 for padding).
         normal_trial: k_n delta + gamma_n g_n before clipping [force] (its sign change locates
@@ -453,15 +479,17 @@ def _remaining_normal_impulse(law: ContactLaw, overlap, g_n, f_n, a_c):
 
 def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, lam_prev, h_prev,
                    dt, overlap, g_n, g):
-    """F_t, lambda and H of the impulse_ratio law for one step (module docstring).
+    """F_t, R (tangential impulse still to deliver) and H of the impulse_ratio law for one step,
+    and the factor its normal force is raised by (module docstring).
 
-    lambda and H are set at first touch from the half-step (pre-contact) velocities, resolved
+    R = J_t* and H are set at first touch from the half-step (pre-contact) velocities, resolved
     on the normal the pair will have at its largest overlap (the apse, half the force pulse
     after first touch, estimated on straight lines): a contact turns its normal by
     ~ g_t t_n / d, and the hard-sphere rule the soft collision is compared with lives in the
     apse frame (the pulse is symmetric about it; first-touch velocities would put r_t 0.07
-    low at 85 deg, g t_n / d = 1e-3). The kick I = lambda F_n dt is scaled by s in [0, 1] so
-    that its work dW = I g_ct + I^2 / (2 m_t) stays within max(H, 0).
+    low at 85 deg, g t_n / d = 1e-3). The kick I = lambda_k F_n dt is scaled by s in [0, 1] so
+    that its work dW = I g_ct + I^2 / (2 m_t) stays within max(H, 0). ``g`` is v_i - v_j at the
+    new time (the dashpot's), whose tangential part sets the centrifugal g_t^2 / |r|.
     """
     from .collision import CollisionRule, tangential_coupling, tangential_restitution
 

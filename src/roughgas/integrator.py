@@ -6,8 +6,8 @@ Equations of motion of N discs (mass m, radius a, I = q m a^2) in a periodic box
 
 integrated by velocity Verlet (kick dt/2, drift dt, forces, kick dt/2), with the tangential
 history of each contact (``roughgas.contact``: the Cundall-Strack spring xi, integrated like a
-position, xi += g_ct dt with half-step velocities; or the impulse_ratio law's lambda and work
-budget) carried per pair.
+position, xi += g_ct dt with half-step velocities; or the impulse_ratio law's tangential
+impulse still to deliver and work budget) carried per pair.
 Velocity Verlet is symplectic and second order for the conservative part (the elastic gas
 conserves energy without drift, ``test_simulate.py``) and needs one force evaluation per step;
 the dashpot uses the predicted velocity v(t + dt) ~ v(t + dt/2) + F(t) dt / (2m). With the
@@ -106,7 +106,7 @@ class State(eqx.Module):
         position (N, 2) in [0, L); velocity (N, 2); spin (N,) about z.
         force (N, 2), torque (N,): at the current positions (velocity Verlet).
         pairs: the candidate-pair list; xi (P,), budget (P,), overlap (P,): per-pair tangential
-            history (``roughgas.contact``: spring or force ratio, work budget), overlap
+            history (``roughgas.contact``: spring or tangential impulse still to deliver, work budget), overlap
             (contact: overlap > 0) and unclipped normal force ``trial``, carried across
             rebuilds by pair key.
         step: steps since the last ``reset``; collisions: new contacts since then.
