@@ -452,7 +452,7 @@ NUMBERS = [
     Number("Soft-sphere simulator", "the error grows ({} at 86 deg, {} at 89 deg) but still falls as t_n -> 0 (89 deg: {} "
                                     "at t_n / 4, {} at t_n / 16)",
            lambda: (contact_grazing(86, "default"), contact_grazing(89, "default"), contact_grazing(89, "t_n/4"),
-                    contact_grazing(89, "t_n/16")), ".2g"),
+                    contact_grazing(89, "t_n/16")), (".2g", ".2f", ".2g", ".2g")),
     Number("Soft-sphere simulator", "R = {} +- {} against the event-driven engine's {} +- {} ({} +- {}%;",
            lambda: (dense_vs_ed("soft impulse_ratio")["R"], dense_vs_ed("soft impulse_ratio")["R_err"],
                     load_json("benchmarks/contact/dense_vs_ed.json")["ed_combined"]["R"],
