@@ -19,6 +19,9 @@ whose stale kick invalidates this disc's, at ever shorter intervals.
 paper-fig2-rtm0.4 at N = 2000, ``--duration`` time units, steady state over the last 90%,
 against ``pair_kicks`` (the engine's default) with the same seed.
 
+The ``ed_driving`` key exists only at that commit (c4dbaae); to repeat the measurement:
+
+    git worktree add /tmp/ed_events c4dbaae && cd /tmp/ed_events
     PYTHONPATH=src nice -n 5 python benchmarks/ed/driving_at_events.py --duration 1000
 """
 

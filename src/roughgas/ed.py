@@ -58,8 +58,6 @@ DEFAULT_TC = 1e-5
 #: driving kicks per disc per mean free time at T_ref.
 DEFAULT_KICKS = 1.0
 DEFAULT_CHUNKS = 20
-#: ``ed_driving`` -> the kernel's kick_mode
-DRIVING_MODES = {"pair_kicks": 0, "at_collisions": 2, "at_collisions_and_crossings": 3, "at_crossings": 4}
 
 _STREAM = np.uint64(0x6A09E667F3BCC909)  # the ED stream, apart from the DSMC and soft-sphere ones
 
@@ -93,7 +91,6 @@ class EDPlan:
     kick_rate: np.ndarray = None  # (B,) pair kicks per unit time
     tc_mft: float = DEFAULT_TC
     kicks_mft: float = DEFAULT_KICKS
-    kick_mode: int = 0
 
 
 @dataclass
@@ -115,7 +112,6 @@ class EDState:
     counts: np.ndarray
     eq_counts: np.ndarray
     max_overlap: np.ndarray
-    kick_age: np.ndarray = None
     driven: bool = False
     samples_done: int = 0
     compile_s: float = 0.0
@@ -177,7 +173,6 @@ class EventDriven:
             checkpoint_every=every, memory_bytes=len(scenes) * N * 8 * 40, scenes=scenes, box=box,
             local_cells=max(1, int(box // side)), mean_free_time=mft, tc=tc_mft * mft,
             kick_rate=kicks * N / (2.0 * mft), tc_mft=float(tc_mft), kicks_mft=float(kicks),
-            kick_mode=DRIVING_MODES[num.ed_driving],
         )
 
     # ------------------------------------------------------------------ state
@@ -192,7 +187,6 @@ class EventDriven:
             vel=np.ascontiguousarray(np.stack(vs), np.float64), w=np.ascontiguousarray(np.stack(ws), np.float64),
             age=np.full((B, N), math.inf), counter=np.zeros(B, np.uint64), next_kick=np.full(B, math.inf),
             counts=np.zeros((B, nc), np.int64), eq_counts=np.zeros((B, nc), np.int64), max_overlap=np.zeros(B),
-            kick_age=np.zeros((B, N)),
         )
 
     def _consts(self, plan: EDPlan, b: int, driven: bool) -> dict:
@@ -201,11 +195,10 @@ class EventDriven:
         c = dict(box=plan.box, sigma=p.diameter, mass=p.mass, q=p.inertia_factor, local_cells=plan.local_cells,
                  base=_seed_base(s.protocol.seed))
         if not driven:
-            c.update(r_n=1.0, rtm=-1.0, mu=math.inf, tc=0.0, xi0=0.0, kick_rate=0.0, kick_mode=0)
+            c.update(r_n=1.0, rtm=-1.0, mu=math.inf, tc=0.0, xi0=0.0, kick_rate=0.0)
         else:
             c.update(r_n=s.collision.normal_restitution, rtm=s.collision.max_tangential_restitution,
-                     mu=s.collision.friction, tc=float(plan.tc[b]), xi0=s.driving.xi0, kick_rate=float(plan.kick_rate[b]),
-                     kick_mode=plan.kick_mode)
+                     mu=s.collision.friction, tc=float(plan.tc[b]), xi0=s.driving.xi0, kick_rate=float(plan.kick_rate[b]))
         return c
 
     def _advance(self, plan: EDPlan, st: EDState, targets: np.ndarray) -> dict:
@@ -218,8 +211,7 @@ class EventDriven:
             stats = np.array([st.max_overlap[b]])
             cnt = counts[b].copy()
             out, ctr, nk = K.advance(st.pos[b], st.vel[b], st.w[b], st.age[b], targets, counter=int(st.counter[b]),
-                                     next_kick=float(st.next_kick[b]), counts=cnt, stats=stats, kick_age=st.kick_age[b],
-                                     **self._consts(plan, b, st.driven))
+                                     next_kick=float(st.next_kick[b]), counts=cnt, stats=stats, **self._consts(plan, b, st.driven))
             return out, ctr, nk, cnt, stats[0]
 
         before_c, before_e = int(counts[:, 0].sum()), int(counts[:, :4].sum())
@@ -252,10 +244,9 @@ class EventDriven:
         st.driven = True
         st.counts[:] = 0
         st.age[:] = math.inf  # no collision of the elastic gas guards the first inelastic ones
-        st.kick_age[:] = 0.0  # the noise starts at t = 0
         for b, s in enumerate(plan.scenes):
             rate = plan.kick_rate[b]
-            if s.driving.xi0 > 0 and rate > 0 and plan.kick_mode == 0:
+            if s.driving.xi0 > 0 and rate > 0:
                 u = _uniform_word(_seed_base(s.protocol.seed), st.counter[b])
                 st.counter[b] += np.uint64(1)
                 st.next_kick[b] = -math.log(u) / rate
@@ -285,13 +276,13 @@ class EventDriven:
     _COUNTERS = ("driven", "samples_done", "compile_s", "run_wall", "timed_collisions", "timed_events")
 
     def state_arrays(self, plan: EDPlan, st: EDState):
-        arrays = dict(pos=st.pos, vel=st.vel, w=st.w, age=st.age, kick_age=st.kick_age, counter=st.counter, next_kick=st.next_kick,
+        arrays = dict(pos=st.pos, vel=st.vel, w=st.w, age=st.age, counter=st.counter, next_kick=st.next_kick,
                       counts=st.counts, eq_counts=st.eq_counts, max_overlap=st.max_overlap)
         return arrays, {k: getattr(st, k) for k in self._COUNTERS}
 
     def state_from_arrays(self, plan: EDPlan, a: dict, meta: dict) -> EDState:
-        st = EDState(**{k: np.array(a[k]) for k in ("pos", "vel", "w", "age", "kick_age", "counter", "next_kick",
-                                                    "counts", "eq_counts", "max_overlap")})
+        st = EDState(**{k: np.array(a[k]) for k in ("pos", "vel", "w", "age", "counter", "next_kick", "counts",
+                                                    "eq_counts", "max_overlap")})
         st.counter = st.counter.astype(np.uint64)
         for k in self._COUNTERS:
             setattr(st, k, type(getattr(st, k))(meta[k]))

@@ -72,8 +72,8 @@ CELL_SIDE = 0.65
 
 #: names of the int64 counters the kernel accumulates (``counts`` array)
 COUNT_NAMES = ("collisions", "cell_crossings", "kicks", "stale_events", "guarded_collisions",
-               "overlap_corrections", "predictions", "full_rebuilds", "kick_separations")
-_C_COLL, _C_CROSS, _C_KICK, _C_STALE, _C_GUARD, _C_CORR, _C_PRED, _C_REBUILD, _C_SEP = range(9)
+               "overlap_corrections", "predictions", "full_rebuilds")
+_C_COLL, _C_CROSS, _C_KICK, _C_STALE, _C_GUARD, _C_CORR, _C_PRED, _C_REBUILD = range(8)
 
 #: rows of the optional profile (``advance(profile=...)``, int64 (len, 2): cycles, events): the
 #: time of each event type from its pop to its last heap update (predictions included), the
@@ -351,46 +351,6 @@ def _move(i, t, pos, vel, tl):
     tl[i] = t
 
 
-@njit(inline="always")
-def _own_kick(i, t, vel, tk, xi0, base, counter, counts, zk, zw, zf, zr):
-    """Disc i's white noise since its last own kick (at tk[i]) given at once: v_i += xi0 sqrt(t - tk[i]) z."""
-    tau = t - tk[i]
-    tk[i] = t
-    if tau > 0.0:
-        zx, zy, counter = _normal_pair(base, counter, zk, zw, zf, zr)
-        s = xi0 * math.sqrt(tau)
-        vel[i, 0] += s * zx
-        vel[i, 1] += s * zy
-        counts[_C_KICK] += 1
-    return counter
-
-
-@njit(**_JIT)
-def _remove_mean_velocity(t, pos, vel, tl, cx, cy, col_time, col_partner, ev_time, ev_kind, ell, heap, hkey, hpos):
-    """Every disc moved to t and the mean velocity subtracted: relative motions, hence the predicted
-    collisions, are unchanged; the cell walls' times are found again and the heap rebuilt (O(N))."""
-    N = pos.shape[0]
-    mx = 0.0
-    my = 0.0
-    for p in range(N):
-        mx += vel[p, 0]
-        my += vel[p, 1]
-    mx /= N
-    my /= N
-    for p in range(N):
-        _move(p, t, pos, vel, tl)
-        vel[p, 0] -= mx
-        vel[p, 1] -= my
-        tw, kind = _walls(p, pos, vel, cx, cy, ell)
-        if col_partner[p] >= 0 and col_time[p] - t <= tw:
-            ev_time[p] = col_time[p]
-            ev_kind[p] = 0
-        else:
-            ev_time[p] = t + tw
-            ev_kind[p] = kind
-    _heapify(heap, hkey, hpos, ev_time)
-
-
 # ------------------------------------------------------------------------------ the rule
 
 
@@ -537,7 +497,7 @@ def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, cell_of, out_tr, o
 
 
 @njit(**_JIT)
-def _advance(pos_io, vel_io, w, age, kick_age, inv, targets, box, sigma, M, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
+def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, M, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
              base, counter, next_kick, lc, counts, stats, out_tr, out_rot, out_loc, out_coll, log, prof,
              zk, zw, zf, zr):
     """Advance one system through the target times ``targets`` (increasing, from t = 0 of the call).
@@ -570,12 +530,6 @@ def _advance(pos_io, vel_io, w, age, kick_age, inv, targets, box, sigma, M, m, q
     tlast = np.empty(N)
     for p in range(N):
         tlast[p] = -age[p]
-    own = kick_mode >= 2 and xi0 > 0.0
-    kick_coll = own and kick_mode != 4
-    kick_cross = own and kick_mode >= 3
-    tk = np.empty(N)
-    for p in range(N):
-        tk[p] = -kick_age[p]
     cx = np.empty(N, np.int32)
     cy = np.empty(N, np.int32)
     head = np.full(M * M, -1, np.int32)
@@ -603,7 +557,7 @@ def _advance(pos_io, vel_io, w, age, kick_age, inv, targets, box, sigma, M, m, q
     _predict_all(0.0, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
     counts[_C_PRED] += N
     _heapify(heap, hkey, hpos, ev_time)
-    kicks_on = xi0 > 0.0 and ((kick_rate > 0.0 and kick_mode == 0) or kick_mode == 1)
+    kicks_on = xi0 > 0.0 and (kick_rate > 0.0 or kick_mode == 1)
     if not kicks_on:
         next_kick = math.inf
     n_log = 0
@@ -687,32 +641,13 @@ def _advance(pos_io, vel_io, w, age, kick_age, inv, targets, box, sigma, M, m, q
                     p1 = i
                     ptype = _P_STALE
                 else:
-                    sep = False
-                    if kick_coll:
-                        # each disc's noise since its last kick, given just before the contact; a
-                        # pair that it turns apart does not collide
-                        _move(i, t, pos, vel, tl)
-                        _move(j, t, pos, vel, tl)
-                        counter = _own_kick(i, t, vel, tk, xi0, base, counter, counts, zk, zw, zf, zr)
-                        counter = _own_kick(j, t, vel, tk, xi0, base, counter, counts, zk, zw, zf, zr)
-                        ddx = _nearest_image(pos[j, 0] - pos[i, 0], box, half)
-                        ddy = _nearest_image(pos[j, 1] - pos[i, 1], box, half)
-                        sep = (vel[i, 0] - vel[j, 0]) * ddx + (vel[i, 1] - vel[j, 1]) * ddy <= 0.0
-                    if sep:
-                        count[i] += 1
-                        count[j] += 1
-                        counts[_C_SEP] += 1
-                        p1 = i
-                        p2 = j
-                        ptype = _P_COLL
-                    else:
-                        _collision(i, j, t, pos, vel, w, tl, tlast, count, counts, stats, log, n_log, box, sigma, r_n, rtm,
-                                   mu, tc, q, a, m)
-                        if n_log < cap_log:
-                            n_log += 1
-                        p1 = i
-                        p2 = j
-                        ptype = _P_COLL
+                    _collision(i, j, t, pos, vel, w, tl, tlast, count, counts, stats, log, n_log, box, sigma, r_n, rtm,
+                               mu, tc, q, a, m)
+                    if n_log < cap_log:
+                        n_log += 1
+                    p1 = i
+                    p2 = j
+                    ptype = _P_COLL
             else:
                 t = te
                 kind = ev_kind[i]
@@ -743,10 +678,6 @@ def _advance(pos_io, vel_io, w, age, kick_age, inv, targets, box, sigma, M, m, q
                 counts[_C_CROSS] += 1
                 p1 = i
                 f1 = -kind
-                if kick_cross:
-                    counter = _own_kick(i, t, vel, tk, xi0, base, counter, counts, zk, zw, zf, zr)
-                    count[i] += 1
-                    f1 = 1
                 ptype = _P_CROSS
             # the discs whose trajectories (or cells) changed predict their next events
             for r in range(2):
@@ -766,8 +697,6 @@ def _advance(pos_io, vel_io, w, age, kick_age, inv, targets, box, sigma, M, m, q
         if on:
             c0 = _cycles()
         t = t_target
-        if own:
-            _remove_mean_velocity(t, pos, vel, tl, cx, cy, col_time, col_partner, ev_time, ev_kind, ell, heap, hkey, hpos)
         _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, cell_of, out_tr, out_rot, out_loc, k)
         if on:
             prof[_P_SAMPLE, 0] += _cycles() - c0
@@ -782,7 +711,6 @@ def _advance(pos_io, vel_io, w, age, kick_age, inv, targets, box, sigma, M, m, q
                 x -= box
             pos[p, d] = x
         age[p] = t - tlast[p]
-        kick_age[p] = t - tk[p]
         pos_io[p, 0] = pos[p, 0]
         pos_io[p, 1] = pos[p, 1]
         vel_io[p, 0] = vel[p, 0]
@@ -856,8 +784,7 @@ def compiled_signatures() -> int:
 
 
 def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode=0,
-            kick_dt=0.0, base, counter, next_kick, local_cells, counts, stats, log=None, cell_side=None, profile=None,
-            kick_age=None):
+            kick_dt=0.0, base, counter, next_kick, local_cells, counts, stats, log=None, cell_side=None, profile=None):
     """Advance one system through ``targets`` [time, from 0 at the call's start] (NumPy, in place).
 
     Args: pos (N, 2) in [0, box), vel (N, 2), w (N,), age (N,) [float64, C-contiguous, updated in
@@ -895,17 +822,15 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     order = np.argsort(g[:, 0] * M + g[:, 1], kind="stable")
     inv = np.empty(N, np.int32)
     inv[order] = np.arange(N, dtype=np.int32)
-    if kick_age is None:
-        kick_age = np.zeros(N)
-    ps, vs, ws, ags, kas = (np.ascontiguousarray(x[order]) for x in (pos, vel, w, age, kick_age))
+    ps, vs, ws, ags = (np.ascontiguousarray(x[order]) for x in (pos, vel, w, age))
     n0 = int(counts[0])
-    counter, nk = _advance(ps, vs, ws, ags, kas, inv, np.ascontiguousarray(targets, np.float64), float(box), float(sigma),
+    counter, nk = _advance(ps, vs, ws, ags, inv, np.ascontiguousarray(targets, np.float64), float(box), float(sigma),
                            M,
                            float(mass), float(q), float(r_n), float(rtm), float(mu), float(tc), float(xi0),
                            float(kick_rate), int(kick_mode), float(kick_dt), np.uint64(base), np.uint64(counter),
                            float(next_kick), int(local_cells), counts, stats, out["T_tr"], out["T_rot"],
                            out["T_tr_local"], out["collisions"], log, profile, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
-    pos[order], vel[order], w[order], age[order], kick_age[order] = ps, vs, ws, ags, kas
+    pos[order], vel[order], w[order], age[order] = ps, vs, ws, ags
     n_log = min(int(counts[0]) - n0, len(log))
     log[:n_log, 0:2] = order[log[:n_log, 0:2].astype(np.int64)]
     return out, int(counter), float(nk)

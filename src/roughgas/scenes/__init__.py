@@ -119,7 +119,6 @@ class Numerics:
     stepping: str = "windowed"
     ed_tc: float | None = None
     ed_kicks: float | None = None
-    ed_driving: str = "pair_kicks"
 
     _checks = {
         "contact_time": _num(0.0, math.inf, lo_open=True, hi_open=True, optional=True, doc="normal contact duration t_n"),
@@ -131,8 +130,7 @@ class Numerics:
         "ed_tc": _num(0.0, 1.0, optional=True, doc="ed engine: TC-model time t_c [mean free times]"),
         "ed_kicks": _num(0.0, 1e3, lo_open=True, optional=True, doc="ed engine: driving kicks per disc per mean free time"),
     }
-    _choices = {"dtype": ("float64", "float32"), "stepping": ("windowed", "uniform"),
-                "ed_driving": ("pair_kicks", "at_collisions", "at_collisions_and_crossings", "at_crossings")}
+    _choices = {"dtype": ("float64", "float32"), "stepping": ("windowed", "uniform")}
 
     def changed(self, keys) -> list[str]:
         """The keys among ``keys`` set to something other than the default (for reporting
