@@ -292,6 +292,16 @@ def ed_split(kernel: str = "after") -> tuple:
     return (*own, p["heap_updates"]["cycles"] / total, p["samples"]["cycles"] / total)
 
 
+def ed_driving_events(mode: str) -> tuple:
+    """benchmarks/ed/driving_at_events.json: the pair kicks' CPU time per collision over ``mode``'s, and
+    ``mode``'s T_tr and R changes against the pair kicks (fractions)."""
+    d = load_json("benchmarks/ed/driving_at_events.json")
+    rows = {r["mode"]: r for r in d["rows"]}
+    per = {m: r["cpu_s"] / r["collisions"] for m, r in rows.items()}
+    sm = d["summary_against_pair_kicks"][mode]
+    return per["pair_kicks"] / per[mode], sm["T_tr"]["ratio"] - 1, sm["R"]["ratio"] - 1
+
+
 def contact_max_deviation() -> float:
     data = load_csv("benchmarks/contact/rt_vs_angle.csv")
     return max(abs(float(r["rt_soft_20"]) - float(r["rt_hard_sphere"])) for r in data)
@@ -481,6 +491,9 @@ NUMBERS = [
            lambda: (ed_speed("after"), ed_speed("after", "min"), ed_speed("after", "max"),
                     ed_speed("after") / ed_speed("before"), *ed_split(), ed_speed("after, ed_kicks 0.25")),
            (sci(2), sci(2), sci(2), ".2f", pct(0), pct(0), pct(0), pct(0), pct(0), pct(0), sci(2))),
+    Number("Event-driven hard discs", "the noise given at each disc's own collisions would need {}x less CPU per "
+                                      "collision but moves T_tr by {}% and R by {}%",
+           lambda: ed_driving_events("at_collisions"), (".1f", pct(1), pct(1))),
     # the soft contact against the rule (benchmarks/contact/rt_vs_angle.csv)
     Number("Benchmarks", "largest deviation {} at the Coulomb kink", contact_max_deviation, ".2f"),
 ]
