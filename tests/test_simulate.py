@@ -86,9 +86,10 @@ def test_elastic_rough_gas_energy(rough):
     loses energy because its binary collisions return r_t slightly below 1 at finite t_n (the
     normal turns by ~ g_t t_n / d during a contact; benchmarks/contact/rt_grid.json: |r_t error|
     up to 0.0063 at 0-85 deg at the default numerics, more near grazing), and that loss must
-    never turn into a gain. Measured over 43 collisions per particle at the default t_n: -4.3% with the default
-    impulse_ratio law, -3.4% with cundall_strack (both ~1e-3 per collision per particle);
-    bound 6% (1.4e-3 per collision) so that a regression of the tangential integration shows.
+    never turn into a gain. Measured over 44 collisions per particle at the default t_n: -4.9%
+    with the default impulse_ratio law (-4.3% with its previous form J_t = lambda J_n), -3.4%
+    with cundall_strack (both ~1e-3 per collision per particle); bound 6% (1.4e-3 per
+    collision) so that a regression of the tangential integration shows.
     Translational and rotational temperatures equipartition (T_tr = T_rot) within noise.
     """
     r = rough
