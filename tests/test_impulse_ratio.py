@@ -16,10 +16,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from roughgas import collision
+from roughgas import ParameterError, collision
 from roughgas import integrator as ig
 from roughgas import neighbors as nb
-from roughgas.contact import ContactLaw
+from roughgas.contact import MIXED_MODELS, ContactLaw, pair_forces
+from roughgas.simulate import stack
 
 BOX = 10.0
 Q = 0.4
@@ -104,7 +105,7 @@ def _run(collider, cases, t_n=T_N, steps=STEPS, model="impulse_ratio", raw=False
         vel.append([0.5 * g, -0.5 * g])
         spin.append([w1, w2])
         laws.append(_law(r_n, rtm, mu, t_n, model))
-    law = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *laws)
+    law = stack(laws)  # a mix of laws: compiled_model MIXED_MODELS (both laws compiled)
     b = len(cases)
     params = ig.Params(law, jnp.zeros(b), jnp.full(b, dt), jnp.full(b, dt))
     n_steps = jnp.asarray(3 + int(1.8 * steps))  # traced: one compilation for every resolution
@@ -192,23 +193,49 @@ def test_old_law_departs_from_the_rule(collider, grid):
 
 
 def test_one_batch_mixes_both_laws(collider, grid):
-    """A vmapped batch whose cases alternate cundall_strack / impulse_ratio (the model is a traced
-    field of ContactLaw, both laws are evaluated and one is selected per pair): every case ends
-    with the velocities and spins of the same case in a batch of one law to round-off (same
-    compiled program and shapes, so the same floating-point operations; bound 1e-12 of |g|),
-    and the three batches share one compilation of the collider."""
+    """A vmapped batch whose cases alternate cundall_strack / impulse_ratio (both laws compiled,
+    one selected per pair by the traced tangential_model): every case ends with the velocities
+    and spins of the same case in a batch of one law (which compiles only that law) to
+    round-off (the selected law's operations are the same, only the programs around them
+    differ; bound 1e-12 of |g|). One compilation per law set: the mix, each single law; a second
+    batch of a law already seen (other parameters) does not recompile."""
+    before = collider._cache_size()
     models = ["cundall_strack" if k % 2 else "impulse_ratio" for k in range(len(grid))]
     v_mix, w_mix = _run(collider, grid, model=models, raw=True)
-    compiled = collider._cache_size()
     v_ir, w_ir = _run(collider, grid, model="impulse_ratio", raw=True)
     v_cs, w_cs = _run(collider, grid, model="cundall_strack", raw=True)
-    assert collider._cache_size() == compiled == 1  # no recompilation for another law or a mix
+    compiled = collider._cache_size()
+    _run(collider, grid[::-1], model="cundall_strack", raw=True)
+    _run(collider, grid[::-1], model=models, raw=True)
+    assert collider._cache_size() == compiled <= before + 3
     cs = np.array([m == "cundall_strack" for m in models])
     v_ref = np.where(cs[:, None, None], v_cs, v_ir)
     w_ref = np.where(cs[:, None], w_cs, w_ir)
     assert np.max(np.abs(v_mix - v_ref)) < 1e-12 * G
     assert np.max(np.abs(w_mix - w_ref)) < 1e-12 * G / 0.5
     assert np.max(np.abs(v_cs - v_ir)) > 1e-2 * G  # the laws really differ on these cases
+
+
+def test_a_batch_of_one_law_compiles_only_that_law():
+    """The compiled law is static (ContactLaw.compiled_model): a law, or a stack of laws of one
+    model, traces only its own tangential law; a stack mixing them traces both. Counted as
+    operations of pair_forces' jaxpr: each single law has fewer than the mix (which holds
+    both plus the selection), so neither pays for the other."""
+    def n_ops(law):
+        p = 8
+        z2, z1 = jnp.zeros((p, 2)), jnp.zeros((p,))
+        return len(jax.make_jaxpr(lambda l: pair_forces(l, z2 + 1.0, z2, z2, z1, z1, z1, z1, 0.5, 1e-3, True, z1))(law).eqns)
+
+    cs, ir = _law(0.9, 0.4, 0.5, T_N, "cundall_strack"), _law(0.9, 0.4, 0.5, T_N, "impulse_ratio")
+    assert (cs.compiled_model, ir.compiled_model) == ("cundall_strack", "impulse_ratio")
+    assert stack([cs, cs]).compiled_model == "cundall_strack"
+    mixed = stack([cs, ir])
+    assert mixed.compiled_model == MIXED_MODELS
+    one = jax.tree_util.tree_map(lambda x: x[0], mixed)  # a slice of a mixed batch stays mixed
+    n_cs, n_ir, n_mix = n_ops(cs), n_ops(ir), n_ops(one)
+    assert n_cs < n_mix and n_ir < n_mix
+    with pytest.raises(ParameterError, match="compiled_model"):
+        ContactLaw(1e4, 1.0, 1.0, 0.5, tangential_model=1, compiled_model="cundall_strack")
 
 
 # ------------------------------------------------------------------ contacts that are not binary

@@ -97,8 +97,11 @@ slip), giving g_ct' = -cos(w_t t_f) g_ct with w_t = sqrt(k_t / m_t); hence
 
 Both laws share the per-pair history slots of ``integrator.State``: ``xi`` holds the spring
 displacement (cundall_strack) or lambda (impulse_ratio), ``budget`` holds H (impulse_ratio;
-0 for cundall_strack). The model is a traced field of ``ContactLaw``, so a vmapped batch may
-mix the two laws without recompiling (both are evaluated, one is selected per pair).
+0 for cundall_strack). Which law a compiled program contains is static
+(``ContactLaw.compiled_model``, derived from the concrete ``tangential_model`` when the law is
+built): a scene, or a vmapped batch whose scenes all use one law, compiles only that law; a
+batch that mixes the laws (``roughgas._pytree.stack`` marks it ``MIXED_MODELS``) compiles both
+and selects one per pair by the traced ``tangential_model`` (same values, the cost of both).
 
 Units: any consistent set (package default: diameter, particle mass, k_B = 1). Stiffnesses are
 force / length, damping force / velocity, times in time units.
@@ -106,9 +109,11 @@ force / length, damping force / velocity, times in time units.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -118,6 +123,7 @@ __all__ = [
     "TANGENTIAL_MODELS",
     "DEFAULT_TANGENTIAL_MODEL",
     "tangential_model_code",
+    "MIXED_MODELS",
     "ContactLaw",
     "PairForces",
     "pair_forces",
@@ -130,6 +136,8 @@ __all__ = [
 TANGENTIAL_MODELS = ("cundall_strack", "impulse_ratio")
 DEFAULT_TANGENTIAL_MODEL = "impulse_ratio"
 _IMPULSE_RATIO = TANGENTIAL_MODELS.index("impulse_ratio")
+#: ``ContactLaw.compiled_model`` of a batch whose elements use different tangential laws.
+MIXED_MODELS = "mixed"
 
 
 def tangential_model_code(name: str) -> int:
@@ -204,6 +212,17 @@ def damping_ratio_from_restitution(normal_restitution):
     return np.where(r >= 1.0, 0.0, 0.5 * (lo + hi))
 
 
+def _models_used(code):
+    """The model name every element of ``code`` selects, ``MIXED_MODELS`` when they differ, None
+    when ``code`` is traced (unknown until run time)."""
+    if isinstance(code, jax.core.Tracer):
+        return None
+    codes = np.unique(np.asarray(code))
+    if codes.size != 1 or not 0 <= int(codes[0]) < len(TANGENTIAL_MODELS):
+        return MIXED_MODELS  # (out-of-range codes are refused by __check_init__'s check_range)
+    return TANGENTIAL_MODELS[int(codes[0])]
+
+
 class ContactLaw(eqx.Module):
     """Parameters of the soft-sphere contact law (a pytree; stack instances to vmap).
 
@@ -220,6 +239,12 @@ class ContactLaw(eqx.Module):
         rule_normal_restitution, rule_max_tangential_restitution: r_n and r_t^m of the
             hard-sphere rule that impulse_ratio reproduces (unused by cundall_strack, whose
             stiffnesses encode them).
+        compiled_model: static (part of the pytree structure, so of the compilation key): the
+            name of the one law every element uses, which is then the only law compiled, or
+            ``MIXED_MODELS`` (both compiled, selected per element by ``tangential_model``).
+            Left None it is derived from ``tangential_model`` (``MIXED_MODELS`` if that is
+            traced or not all equal); given, it must agree with a concrete
+            ``tangential_model``.
     """
 
     normal_stiffness: jnp.ndarray = eqx.field(converter=jnp.asarray)
@@ -231,8 +256,20 @@ class ContactLaw(eqx.Module):
     tangential_model: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0)
     rule_normal_restitution: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
     rule_max_tangential_restitution: jnp.ndarray = eqx.field(converter=jnp.asarray, default=-1.0)
+    compiled_model: str | None = eqx.field(static=True, default=None)
+
+    def __post_init__(self):
+        if self.compiled_model is None:
+            used = _models_used(self.tangential_model)
+            self.compiled_model = MIXED_MODELS if used is None else used
 
     def __check_init__(self):
+        used = _models_used(self.tangential_model)
+        allowed = TANGENTIAL_MODELS + (MIXED_MODELS,)
+        if self.compiled_model not in allowed or (
+                self.compiled_model != MIXED_MODELS and used not in (None, self.compiled_model)):
+            raise ParameterError(f"compiled_model = {self.compiled_model!r} does not match tangential_model "
+                                 f"(which uses {used!r}); allowed {list(allowed)}")
         check_range("normal_stiffness (k_n)", self.normal_stiffness, 0.0, math.inf, low_open=True, high_open=True)
         check_range("normal_damping (gamma_n)", self.normal_damping, 0.0, math.inf, high_open=True)
         check_range("tangential_stiffness (k_t)", self.tangential_stiffness, 0.0, math.inf, high_open=True)
@@ -242,6 +279,14 @@ class ContactLaw(eqx.Module):
         check_range("tangential_model", self.tangential_model, 0, len(TANGENTIAL_MODELS) - 1)
         check_range("rule_normal_restitution (r_n)", self.rule_normal_restitution, 0.0, 1.0)
         check_range("rule_max_tangential_restitution (r_t^m)", self.rule_max_tangential_restitution, -1.0, 1.0)
+
+    @classmethod
+    def batch_compatible(cls, laws):
+        """The laws of a batch with one ``compiled_model`` (``roughgas._pytree.stack`` calls
+        this before stacking): unchanged when they agree, else all ``MIXED_MODELS``."""
+        if len({law.compiled_model for law in laws}) <= 1:
+            return list(laws)
+        return [dataclasses.replace(law, compiled_model=MIXED_MODELS) for law in laws]
 
     # short names for formulas
     @property
@@ -465,6 +510,28 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     return f_t, lam, h
 
 
+def _cundall_strack(law: ContactLaw, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev, trial_prev,
+                    dt):
+    """F_t and the spring xi of the Cundall-Strack law for one step (module docstring; the onset
+    and end corrections of ``pair_forces``)."""
+    xi = jnp.where(new, g_ct_half * u * dt, xi_prev + g_ct_half * dt)
+    xi = jnp.where(contact, xi, 0.0)
+    k_t = law.tangential_stiffness
+    f_t_trial = -k_t * xi
+    mu = law.friction
+    # cap mu F_n, with mu = inf giving inf while F_n > 0 and 0 once F_n = 0 (never inf * 0)
+    cap = jnp.where(f_n > 0, jnp.where(jnp.isinf(mu), jnp.inf, jnp.where(jnp.isinf(mu), 0.0, mu) * f_n), 0.0)
+    sliding = jnp.abs(f_t_trial) > cap
+    f_t = jnp.where(sliding, jnp.sign(f_t_trial) * cap, f_t_trial)
+    k_pos = k_t > 0
+    xi = jnp.where(sliding, -f_t / jnp.where(k_pos, k_t, 1.0), xi)
+    pulse_prev = contact_prev & (trial_prev > 0)
+    ended = pulse_prev & (f_n <= 0) & safe
+    u_e = jnp.clip(trial_prev / jnp.where(ended, trial_prev - trial, 1.0), 0.0, 1.0)
+    f_t = f_t + jnp.where(ended, (u_e - 0.5) * (-k_t * xi_prev), 0.0)
+    return f_t, xi
+
+
 def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_prev, trial_prev, radius, dt, valid=True,
                 budget_prev=0.0) -> PairForces:
     """Contact forces for a batch of candidate pairs at one time step (pure, jit/vmap-safe).
@@ -510,27 +577,22 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
     trial = law.normal_stiffness * overlap + weight * law.normal_damping * g_n
     f_n = jnp.where(contact, jnp.maximum(trial, 0.0), 0.0)
     trial = jnp.where(safe, trial, 0.0)
-    xi = jnp.where(new, g_ct_half * u * dt, xi_prev + g_ct_half * dt)
-    xi = jnp.where(contact, xi, 0.0)
-    k_t = law.tangential_stiffness
-    f_t_trial = -k_t * xi
-    mu = law.friction
-    # cap mu F_n, with mu = inf giving inf while F_n > 0 and 0 once F_n = 0 (never inf * 0)
-    cap = jnp.where(f_n > 0, jnp.where(jnp.isinf(mu), jnp.inf, jnp.where(jnp.isinf(mu), 0.0, mu) * f_n), 0.0)
-    sliding = jnp.abs(f_t_trial) > cap
-    f_t = jnp.where(sliding, jnp.sign(f_t_trial) * cap, f_t_trial)
-    k_pos = k_t > 0
-    xi = jnp.where(sliding, -f_t / jnp.where(k_pos, k_t, 1.0), xi)
-    pulse_prev = contact_prev & (trial_prev > 0)
-    ended = pulse_prev & (f_n <= 0) & safe
-    u_e = jnp.clip(trial_prev / jnp.where(ended, trial_prev - trial, 1.0), 0.0, 1.0)
-    f_t = f_t + jnp.where(ended, (u_e - 0.5) * (-k_t * xi_prev), 0.0)
-    f_t_ir, lam, h = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, xi_prev,
-                                    budget_prev, dt, overlap)
-    ratio = law.tangential_model == _IMPULSE_RATIO
-    f_t = jnp.where(ratio, f_t_ir, f_t)
-    xi = jnp.where(ratio, lam, xi)
-    budget = jnp.where(ratio, h, 0.0)
+    model = law.compiled_model
+    if model != "impulse_ratio":
+        f_t_cs, xi_cs = _cundall_strack(law, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev,
+                                        trial_prev, dt)
+    if model != "cundall_strack":
+        f_t_ir, lam, h = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact,
+                                        xi_prev, budget_prev, dt, overlap)
+    if model == "cundall_strack":
+        f_t, xi, budget = f_t_cs, xi_cs, jnp.zeros_like(overlap)
+    elif model == "impulse_ratio":
+        f_t, xi, budget = f_t_ir, lam, h
+    else:  # MIXED_MODELS: both laws evaluated, one selected per pair
+        ratio = law.tangential_model == _IMPULSE_RATIO
+        f_t = jnp.where(ratio, f_t_ir, f_t_cs)
+        xi = jnp.where(ratio, lam, xi_cs)
+        budget = jnp.where(ratio, h, 0.0)
     force = -f_n[..., None] * n + f_t[..., None] * t
     torque = radius * f_t
     return PairForces(force=force, torque=torque, xi=xi, budget=budget, overlap=overlap, normal_trial=trial,

@@ -384,7 +384,12 @@ def energy(cfg: Config, params: Params, s: State) -> dict:
     law = params.law
     spring = 0.5 * law.tangential_stiffness * jnp.sum(s.xi**2)
     stored = jnp.sum(jnp.maximum(s.budget, 0.0))
-    e_tan = jnp.where(law.tangential_model == TANGENTIAL_MODELS.index("impulse_ratio"), stored, spring)
+    if law.compiled_model == "cundall_strack":
+        e_tan = spring
+    elif law.compiled_model == "impulse_ratio":
+        e_tan = stored
+    else:  # a batch mixing the laws (contact.MIXED_MODELS)
+        e_tan = jnp.where(law.tangential_model == TANGENTIAL_MODELS.index("impulse_ratio"), stored, spring)
     e_el = 0.5 * law.normal_stiffness * jnp.sum(delta**2) + e_tan
     return {
         "kinetic_translational": 0.5 * cfg.mass * jnp.sum(s.velocity**2),

@@ -32,6 +32,16 @@ So a window equals n uniform steps of ``roughgas.integrator`` up to round-off (t
 line is summed once instead of n times); ``tests/test_multistep.py`` checks trajectories
 against uniform stepping and the steady states against each other.
 
+Sub-windows: a window must not carry a disc past skin / 2 from the pair list's reference (the
+list is not rebuilt inside it), so when the fastest disc would travel more than
+``SUB_WINDOW_REACH`` x skin / 2 in the n steps, the n steps are taken as consecutive
+sub-windows of at most m = floor(SUB_WINDOW_REACH (skin / 2) / (max_i |v_i| dt)) steps, each
+with its own rebuild check, fine steps and check (m from the velocities at each sub-window's
+start, over the whole batch). Without them a dilute gas redid every window uniformly
+(phi = 0.05, T = 8.6: the fastest of 1000 discs crossed skin / 2 in each window of 163 steps).
+In the paper's gas the whole window is one sub-window (m ~ 100 > n = 20), with the same
+arithmetic as an undivided window.
+
 Units: those of ``roughgas.integrator``.
 """
 
@@ -44,7 +54,12 @@ import jax.numpy as jnp
 from . import integrator as ig
 from . import neighbors as nb
 
-__all__ = ["window_try", "window", "batched_window", "needs_window_rebuild"]
+__all__ = ["window_try", "window", "batched_window", "needs_window_rebuild", "SUB_WINDOW_REACH"]
+
+#: A sub-window lets the fastest disc travel at most this fraction of skin / 2 on its straight
+#: line (module docstring): the rest is margin for the discs a collision speeds up, which the
+#: check after the window would otherwise catch and redo.
+SUB_WINDOW_REACH = 0.8
 
 
 def _speed_bound(cfg: ig.Config, s: ig.State):
@@ -191,6 +206,26 @@ def window_try(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int):
     return new_state, ok
 
 
+def _sub_window_cap(cfg: ig.Config, s: ig.State, params: ig.Params):
+    """Most steps a sub-window may take: SUB_WINDOW_REACH (skin / 2) / (max_i |v_i| dt), >= 1."""
+    v = jnp.sqrt(jnp.max(jnp.sum(s.velocity * s.velocity, axis=-1)))
+    reach = SUB_WINDOW_REACH * 0.5 * cfg.skin
+    return jnp.floor(jnp.minimum(reach / jnp.maximum(v * params.dt, 1e-300), 2.0**62))
+
+
+def _sub_windows(one, cap, s: ig.State, n_steps):
+    """``one(state, m)`` applied to consecutive sub-windows of m = min(left, cap(state)) steps
+    until n_steps are done (``n_steps`` may be traced)."""
+    left = jnp.asarray(n_steps)
+
+    def body(c):
+        z, rest = c
+        m = jnp.clip(cap(z), 1, rest).astype(rest.dtype)
+        return one(z, m), rest - m
+
+    return jax.lax.while_loop(lambda c: c[1] > 0, body, (s, left))[0]
+
+
 def _uniform(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int, peak, batched: bool):
     """The redo: n_steps uniform steps from the window's start, keeping its subsystem peak."""
     step = (lambda z: ig.batched_step(cfg, z, params)) if batched else (lambda z: ig.make_stepper(cfg)[1](z, params))
@@ -198,20 +233,34 @@ def _uniform(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int, peak,
     return eqx.tree_at(lambda z: (z.fallbacks, z.active_peak), s, (s.fallbacks + 1, peak))
 
 
-def window(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int) -> ig.State:
-    """n_steps for one system: a window when its bounds hold, else n_steps uniform steps."""
+def _window_once(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps) -> ig.State:
     s = jax.lax.cond(needs_window_rebuild(cfg, s, params, n_steps), lambda z: ig._rebuild(cfg, z), lambda z: z, s)
     new, ok = window_try(cfg, s, params, n_steps)
     return jax.lax.cond(ok, lambda: new, lambda: _uniform(cfg, s, params, n_steps, new.active_peak, batched=False))
+
+
+def window(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int) -> ig.State:
+    """n_steps for one system: windows (sub-windows, module docstring) when their bounds hold,
+    each redone with uniform steps otherwise."""
+    return _sub_windows(lambda z, m: _window_once(cfg, z, params, m), lambda z: _sub_window_cap(cfg, z, params),
+                        s, n_steps)
 
 
 def batched_window(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int) -> ig.State:
     """``window`` for a batch (leading axis): rebuilds and the uniform redo decided for the batch.
 
     The ``cond``s sit outside ``vmap`` (inside it both branches would run every window); a redo
-    repeats the window for every scene of the batch, each counting one fallback.
+    repeats the (sub-)window for every scene of the batch, each counting one fallback. The
+    sub-window length is the batch's smallest.
     """
-    need = jnp.any(jax.vmap(lambda z, q: needs_window_rebuild(cfg, z, q, n_steps))(s, params))
-    s = jax.lax.cond(need, jax.vmap(lambda z: ig._rebuild(cfg, z)), lambda z: z, s)
-    new, ok = jax.vmap(lambda z, q: window_try(cfg, z, q, n_steps))(s, params)
-    return jax.lax.cond(jnp.all(ok), lambda: new, lambda: _uniform(cfg, s, params, n_steps, new.active_peak, batched=True))
+
+    def once(s, m):
+        need = jnp.any(jax.vmap(lambda z, q: needs_window_rebuild(cfg, z, q, m))(s, params))
+        s = jax.lax.cond(need, jax.vmap(lambda z: ig._rebuild(cfg, z)), lambda z: z, s)
+        new, ok = jax.vmap(lambda z, q: window_try(cfg, z, q, m))(s, params)
+        return jax.lax.cond(jnp.all(ok), lambda: new, lambda: _uniform(cfg, s, params, m, new.active_peak, batched=True))
+
+    def cap(s):
+        return jnp.min(jax.vmap(lambda z, q: _sub_window_cap(cfg, z, q))(s, params))
+
+    return _sub_windows(once, cap, s, n_steps)

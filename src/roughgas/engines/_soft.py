@@ -114,9 +114,14 @@ def _helper(name: str, cfg: ig.Config):
 
 
 def _compiled(kind: str, cfg: ig.Config, example_args, *extra):
-    """AOT-compiled chunk function, cached per (kind, cfg, shapes); returns (fn, compile_s)."""
-    shapes = tuple((x.shape, str(x.dtype)) for x in jax.tree_util.tree_leaves(example_args))
-    key = (kind, cfg, extra, shapes)
+    """AOT-compiled chunk function, cached per (kind, cfg, structure, shapes); returns (fn, compile_s).
+
+    The structure holds the static fields of the arguments: the contact law's
+    ``compiled_model`` (a batch of one tangential law compiles only that law).
+    """
+    leaves, structure = jax.tree_util.tree_flatten(example_args)
+    shapes = tuple((x.shape, str(x.dtype)) for x in leaves)
+    key = (kind, cfg, extra, structure, shapes)
     if key in _COMPILED:
         return _COMPILED[key], 0.0
     t0 = time.perf_counter()
