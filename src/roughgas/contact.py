@@ -571,9 +571,6 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     m_eff = 0.5 * law.mass
     # the rule's tangential impulse J_t* = lambda (1 + r_n) m_eff g_n0 (at mu = inf -(1 + r_t) m_t g_ct0,
     # whatever g_n0): the history slot holds what is left of it, R
-    # On the Coulomb branch (r_t = r_t^C < r_t^m) the rule's J_t is mu J_n whatever J_n turns out to
-    # be: R is unbounded (+-inf, so lambda = +-mu at every step; finite mu only, as r_t^C = inf at
-    # mu = inf)
     j_t = lam0 * (1.0 + r_n) * m_eff * g_n0
     rest = jnp.where(new, jnp.where(approach, j_t, 0.0), lam_prev)
     # this step's ratio: what is left over the normal impulse still to come, J_rem (from the
