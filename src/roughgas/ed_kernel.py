@@ -262,27 +262,24 @@ def _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner):
 
 @njit(inline="always")
 def _walls(i, pos, vel, cx, cy, ell):
-    """Time until disc i (at its own time) reaches a wall of its cell, and which: 1 +x, 2 -x, 3 +y, 4 -y."""
+    """Time until disc i (at its own time) reaches a wall of its cell, and which: 1 +x, 2 -x, 3 +y, 4 -y.
+
+    By selects: the velocity's signs are coin tosses that a branch predictor loses (with the
+    selects of ``_predict``, 1.09x faster, the same trajectory: benchmarks/ed/variants.json)."""
     vx = vel[i, 0]
     vy = vel[i, 1]
-    best = math.inf
-    kind = 0
-    if vx > 0.0:
-        best = ((cx[i] + 1) * ell - pos[i, 0]) / vx
-        kind = 1
-    elif vx < 0.0:
-        best = (cx[i] * ell - pos[i, 0]) / vx
-        kind = 2
-    if vy > 0.0:
-        ty = ((cy[i] + 1) * ell - pos[i, 1]) / vy
-        if ty < best:
-            best = ty
-            kind = 3
-    elif vy < 0.0:
-        ty = (cy[i] * ell - pos[i, 1]) / vy
-        if ty < best:
-            best = ty
-            kind = 4
+    wx = (cx[i] + 1) * ell if vx > 0.0 else cx[i] * ell
+    tx = (wx - pos[i, 0]) / vx
+    tx = tx if vx != 0.0 else math.inf
+    kx = 1 if vx > 0.0 else 2
+    kx = kx if vx != 0.0 else 0
+    wy = (cy[i] + 1) * ell if vy > 0.0 else cy[i] * ell
+    ty = (wy - pos[i, 1]) / vy
+    ty = ty if vy != 0.0 else math.inf
+    ky = 3 if vy > 0.0 else 4
+    take = ty < tx
+    best = ty if take else tx
+    kind = ky if take else kx
     return max(best, 0.0), kind
 
 
@@ -302,8 +299,9 @@ def _predict(i, t, full, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_p
         for ox in range(-1, 2):
             for oy in range(-1, 2):
                 best, partner = _scan(i, t, cx[i] + ox, cy[i] + oy, pos, vel, tl, head, nxt, M, box, sig2, best, partner)
-        if partner >= 0:
-            col_pcount[i] = count[partner]
+        # by selects (count[-1] is read and dropped when no partner was found)
+        pc = count[partner]
+        col_pcount[i] = pc if partner >= 0 else col_pcount[i]
     else:
         best = col_time[i] - t
         best0 = best
@@ -323,17 +321,15 @@ def _predict(i, t, full, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_p
                 gx = cx[i] + o
                 gy = cy[i] - 1
             best, partner = _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner)
-        if best < best0:  # a new partner (else the kept one keeps the counter it was predicted with)
-            col_pcount[i] = count[partner]
+        # a new partner (else the kept one keeps the counter it was predicted with), by selects
+        pc = count[partner]
+        col_pcount[i] = pc if best < best0 else col_pcount[i]
     col_partner[i] = partner
     col_time[i] = t + best
     tw, kind = _walls(i, pos, vel, cx, cy, ell)
-    if partner >= 0 and best <= tw:
-        ev_time[i] = t + best
-        ev_kind[i] = 0
-    else:
-        ev_time[i] = t + tw
-        ev_kind[i] = kind
+    coll = (partner >= 0) & (best <= tw)
+    ev_time[i] = t + (best if coll else tw)
+    ev_kind[i] = 0 if coll else kind
 
 
 @njit(**_JIT)
