@@ -485,8 +485,8 @@ NUMBERS = [
                                       "0.2% lower) and {} +- {}% at phi = 0.05",
            lambda: (1 - ed_enskog(0.34)["ratio"], ed_enskog(0.34)["count_error"],
                     ed_enskog(0.05)["ratio"] - 1, ed_enskog(0.05)["count_error"]), pct(2)),
-    Number("Event-driven hard discs", "{} collisions per CPU second (median; {}-{}), {}x the kernel with cells of one "
-                                      "mean spacing in the same process; time split collisions {}%, kicks {}%, cell crossings {}%, "
+    Number("Event-driven hard discs", "{} collisions per CPU second (median; {}-{}), {}x the kernel before its branch-free "
+                                      "wall and event selection in the same process; time split collisions {}%, kicks {}%, cell crossings {}%, "
                                       "stale events {}%, heap {}%, samples {}%; {} with ed_kicks = 0.25",
            lambda: (ed_speed("after"), ed_speed("after", "min"), ed_speed("after", "max"),
                     ed_speed("after") / ed_speed("before"), *ed_split(), ed_speed("after, ed_kicks 0.25")),

@@ -1,7 +1,8 @@
 """Kernel variants tried for speed against this tree's kernel, alternating in one process (variants.json).
 
 Each ``variants/NAME.patch`` is a change of ``src/roughgas/ed_kernel.py`` (a unified diff against
-the kernel of the commit recorded in the result); the script applies it to a copy of this tree's
+the kernel of commit 0d04f1c, recorded in the result; walls_and_predict_by_selects is in the
+kernel since, so run the script at 0d04f1c to repeat the table); the script applies it to a copy of this tree's
 kernel, imports the copy as roughgas._ed_kernel_NAME (sharing the package's other modules) and
 runs it and the unchanged kernel ("base") in turn from one driven steady state (N = 11025,
 phi = 0.34, paper-fig2-rtm0.4: the state of speed.py), ``--time`` time units per run, ``--repeats``
@@ -59,6 +60,7 @@ def main():
     patches = sorted((HERE / "variants").glob("*.patch"))
     if args.only:
         patches = [p for p in patches if p.stem in args.only]
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE).stdout.strip()
     kernels = {"base": K} | {p.stem: patched_kernel(p) for p in patches}
     scene = load_scene("paper-fig2-rtm0.4")
     eng, plan, st = steady_start(scene)
@@ -79,7 +81,6 @@ def main():
                              speedup_median=float(np.median(ratio)),
                              speedup_quartiles=[float(np.percentile(ratio, 25)), float(np.percentile(ratio, 75))],
                              same_trajectory=len({x["final_pos_checksum"] for x in rs + base}) == 1)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE).stdout.strip()
     result = dict(machine=machine(), kernel_commit=commit, scene=scene.name, N=scene.particles.N, duration=args.time,
                   repeats=args.repeats, summary=summary, runs=runs)
     Path(args.out).write_text(json.dumps(result, indent=1))
