@@ -30,20 +30,35 @@ For small damping r_n = exp(-pi zeta) = exp(-beta t_n) as in the unclipped law; 
 unclipped law, every r_n in (0, 1] is reached (overdamped for r_n < exp(-2) = 0.135; r_n -> 0
 needs zeta -> inf). ``test_contact.py`` checks this against an independent ODE solution.
 
-Tangential, ``tangential_model = "impulse_ratio"`` (the default; ``TANGENTIAL_MODELS``): the
-tangential force is proportional to the normal force actually applied,
+Tangential, ``tangential_model = "impulse_ratio"`` (the default; ``TANGENTIAL_MODELS``): each
+contact delivers the tangential impulse of the hard-sphere rule, in proportion to the normal force:
 
-    F_t = s lambda F_n,        lambda = -2 eta g_ct0 / ((1 + r_n) g_n0),   s in [0, 1],
+    J_t* = lambda (1 + r_n) m_eff g_n0,    lambda = -2 eta g_ct0 / ((1 + r_n) g_n0),
 
-with lambda fixed at first touch from the approach velocities (g_n0 > 0, g_ct0, resolved on
-the normal the pair will have at its largest overlap, ``_impulse_ratio``) and the rule's
-r_t = min(r_t^C, r_t^m), eta = q (1 + r_t) / (2 (1 + q)) (``roughgas.collision``). Then
-J_t / J_n = lambda at every step, whatever the shape of F_n(t), so an isolated collision
-returns g_ct' = -r_t' g_ct0 with 1 + r_t' = (1 + r_t)(1 + r_n') / (1 + r_n): the error of r_t
-is that of the normal restitution r_n' (second order in dt / t_n, see ``roughgas.integrator``).
-|lambda| <= mu because r_t >= r_t^C (at r_t = r_t^C, |lambda| = mu exactly), so
-|F_t| <= mu F_n at every step; lambda = 0 for mu = 0, r_t = -1 or a contact that starts
-without approach (g_n0 <= 0).
+fixed at first touch from the approach velocities (g_n0 > 0, g_ct0, resolved on the normal the
+pair will have at its largest overlap, ``_impulse_ratio``), with the rule's r_t = min(r_t^C, r_t^m),
+eta = q (1 + r_t) / (2 (1 + q)) (``roughgas.collision``); at mu = inf J_t* = -(1 + r_t^m) m_t g_ct0
+whatever g_n0, on the Coulomb branch (r_t = r_t^C) |J_t*| = mu (1 + r_n) m_eff g_n0. The history
+slot holds what is left of it, R (R = J_t* at touch), and each step applies
+
+    F_t = s lambda_k F_n,    lambda_k = clip(R / max(J_rem + F_n dt / 2, F_n dt), -mu, mu),
+
+J_rem the normal impulse the pulse still delivers from the present (delta, g_n), predicted in
+closed form for the spring-dashpot with the orbiting pair's centrifugal acceleration g_t^2 / |r|
+(``_remaining_normal_impulse``): in a head-on collision lambda_k = lambda at every step; at
+grazing incidence the pulse is shorter than the spring-dashpot alone would make it, and lambda_k
+follows, so the whole J_t* is delivered (an impulse tied to J_n, J_t = lambda J_n, carried the
+normal law's grazing error of r_n, 0.04 at 85 deg, into r_t). A sample exceeding J_rem is the
+last and delivers all of R; |F_t| <= mu F_n at every step. Where R needs more than mu F_n (a
+sliding contact whose normal pulse falls short of the rule's (1 + r_n) m_eff g_n0, its r_n' < r_n
+at grazing incidence), the applied normal force is raised by the factor |R| / (mu J_rem) (capped
+at 1 + NORMAL_BOOST (1 - r_n): none for r_n = 1, mu = inf or mu = 0), so that J_t = mu J_n still
+holds step by step. R = 0 for mu = 0, r_t = -1 or a contact that starts without approach
+(g_n0 <= 0); a smooth or an elastic perfectly rough pair (r_n = 1) has no boost, so the
+conservative limits are the plain spring with the rule's tangential impulse. An isolated
+binary collision thus returns the rule's g_ct' up to the prediction of the apse normal and of
+J_rem (O(dt^2) and O((g t_n / d)^2); benchmarks/contact/rt_grid: within 0.0063 of the rule at
+every angle 0-85 deg at the default numerics).
 
 s < 1 only in contacts that are not binary (three discs, enduring contacts, slip changed by
 another contact). The kick I = F_t dt of one step changes the pair's kinetic energy by
@@ -68,9 +83,11 @@ Hence
   a contact's own kick, not the cross terms with other kicks on the same disc in the same
   step; and at a full step velocity Verlet's velocities hold half of the last kick while H is
   charged for all of it, so E* sampled there carries an offset of up to one kick's work
-  (measured: an undriven elastic rough gas at phi = 0.6 keeps E* within 7.7e-3, ending at
-  -6.5e-3, where the Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E* never rises between
-  samples; ``tests/test_impulse_ratio.py``). ``integrator.energy`` reports max(H, 0) as the
+  (measured: an undriven elastic rough gas at phi = 0.6 never rises above its start by more
+  than 3.9e-3 and keeps E* within 1.19e-2, ending at -1.02e-2 (a loss: the budget's cuts in
+  contacts that are not binary), where the Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E*
+  never rises between samples; a hand-built three-disc event never rises above its start;
+  ``tests/test_impulse_ratio.py``). ``integrator.energy`` reports max(H, 0) as the
   tangential part of the elastic energy.
 
 Tangential, ``tangential_model = "cundall_strack"`` (LAMMPS/DEM codes' spring, kept for
@@ -96,9 +113,13 @@ slip), giving g_ct' = -cos(w_t t_f) g_ct with w_t = sqrt(k_t / m_t); hence
   g t_n / d = 0.01. Both vanish only as t_n -> 0.
 
 Both laws share the per-pair history slots of ``integrator.State``: ``xi`` holds the spring
-displacement (cundall_strack) or lambda (impulse_ratio), ``budget`` holds H (impulse_ratio;
-0 for cundall_strack). The model is a traced field of ``ContactLaw``, so a vmapped batch may
-mix the two laws without recompiling (both are evaluated, one is selected per pair).
+displacement (cundall_strack) or the tangential impulse still to deliver, R (impulse_ratio),
+``budget`` holds H (impulse_ratio; 0 for cundall_strack). Which law a compiled program contains
+is static (``ContactLaw.compiled_model``, derived from the concrete ``tangential_model`` when
+the law is built): a scene, or a vmapped batch whose scenes all use one law, compiles only that
+law; a batch that mixes the laws (``roughgas._pytree.stack`` marks it ``MIXED_MODELS``)
+compiles both and selects one per pair by the traced ``tangential_model`` (same values, the
+cost of both).
 
 Units: any consistent set (package default: diameter, particle mass, k_B = 1). Stiffnesses are
 force / length, damping force / velocity, times in time units.
@@ -106,9 +127,11 @@ force / length, damping force / velocity, times in time units.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -118,6 +141,7 @@ __all__ = [
     "TANGENTIAL_MODELS",
     "DEFAULT_TANGENTIAL_MODEL",
     "tangential_model_code",
+    "MIXED_MODELS",
     "ContactLaw",
     "PairForces",
     "pair_forces",
@@ -130,6 +154,8 @@ __all__ = [
 TANGENTIAL_MODELS = ("cundall_strack", "impulse_ratio")
 DEFAULT_TANGENTIAL_MODEL = "impulse_ratio"
 _IMPULSE_RATIO = TANGENTIAL_MODELS.index("impulse_ratio")
+#: ``ContactLaw.compiled_model`` of a batch whose elements use different tangential laws.
+MIXED_MODELS = "mixed"
 
 
 def tangential_model_code(name: str) -> int:
@@ -152,6 +178,14 @@ BUDGET_SLACK = 0.1
 #: the tests measured no difference from braking fully (the known cross-term limitation of the
 #: module docstring is not cured by it).
 BRAKE_FRACTION = 0.25
+#: impulse_ratio: the normal force of a sliding contact may be raised by at most NORMAL_BOOST (1 - r_n)
+#: of itself to deliver the rule's Coulomb impulse (module docstring). A binary contact needs a few
+#: percent at grazing incidence (its pulse falls 2-4% short at r_n = 0.5, 85 deg). The extra normal
+#: impulse, at most B (1 - r_n)(1 + r_n) m_eff g_n0 (B = NORMAL_BOOST), acting on a pair receding at
+#: most at r_n g_n0 adds at most B (1 - r_n^2) r_n m_eff g_n0^2 = 2 B r_n of the dashpot's loss
+#: (1 - r_n^2) m_eff g_n0^2 / 2: with B = 0.5 a boosted binary contact still dissipates, and the boost
+#: vanishes with the dissipation (r_n = 1).
+NORMAL_BOOST = 0.5
 
 #: Smallest normal restitution accepted: r_n -> 0 needs infinite damping (zeta ~ 1 / (2 sqrt(r_n))).
 MIN_NORMAL_RESTITUTION = 1e-3
@@ -204,6 +238,17 @@ def damping_ratio_from_restitution(normal_restitution):
     return np.where(r >= 1.0, 0.0, 0.5 * (lo + hi))
 
 
+def _models_used(code):
+    """The model name every element of ``code`` selects, ``MIXED_MODELS`` when they differ, None
+    when ``code`` is traced (unknown until run time)."""
+    if isinstance(code, jax.core.Tracer):
+        return None
+    codes = np.unique(np.asarray(code))
+    if codes.size != 1 or not 0 <= int(codes[0]) < len(TANGENTIAL_MODELS):
+        return MIXED_MODELS  # (out-of-range codes are refused by __check_init__'s check_range)
+    return TANGENTIAL_MODELS[int(codes[0])]
+
+
 class ContactLaw(eqx.Module):
     """Parameters of the soft-sphere contact law (a pytree; stack instances to vmap).
 
@@ -220,6 +265,12 @@ class ContactLaw(eqx.Module):
         rule_normal_restitution, rule_max_tangential_restitution: r_n and r_t^m of the
             hard-sphere rule that impulse_ratio reproduces (unused by cundall_strack, whose
             stiffnesses encode them).
+        compiled_model: static (part of the pytree structure, so of the compilation key): the
+            name of the one law every element uses, which is then the only law compiled, or
+            ``MIXED_MODELS`` (both compiled, selected per element by ``tangential_model``).
+            Left None it is derived from ``tangential_model`` (``MIXED_MODELS`` if that is
+            traced or not all equal); given, it must agree with a concrete
+            ``tangential_model``.
     """
 
     normal_stiffness: jnp.ndarray = eqx.field(converter=jnp.asarray)
@@ -231,8 +282,20 @@ class ContactLaw(eqx.Module):
     tangential_model: jnp.ndarray = eqx.field(converter=jnp.asarray, default=0)
     rule_normal_restitution: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
     rule_max_tangential_restitution: jnp.ndarray = eqx.field(converter=jnp.asarray, default=-1.0)
+    compiled_model: str | None = eqx.field(static=True, default=None)
+
+    def __post_init__(self):
+        if self.compiled_model is None:
+            used = _models_used(self.tangential_model)
+            self.compiled_model = MIXED_MODELS if used is None else used
 
     def __check_init__(self):
+        used = _models_used(self.tangential_model)
+        allowed = TANGENTIAL_MODELS + (MIXED_MODELS,)
+        if self.compiled_model not in allowed or (
+                self.compiled_model != MIXED_MODELS and used not in (None, self.compiled_model)):
+            raise ParameterError(f"compiled_model = {self.compiled_model!r} does not match tangential_model "
+                                 f"(which uses {used!r}); allowed {list(allowed)}")
         check_range("normal_stiffness (k_n)", self.normal_stiffness, 0.0, math.inf, low_open=True, high_open=True)
         check_range("normal_damping (gamma_n)", self.normal_damping, 0.0, math.inf, high_open=True)
         check_range("tangential_stiffness (k_t)", self.tangential_stiffness, 0.0, math.inf, high_open=True)
@@ -242,6 +305,14 @@ class ContactLaw(eqx.Module):
         check_range("tangential_model", self.tangential_model, 0, len(TANGENTIAL_MODELS) - 1)
         check_range("rule_normal_restitution (r_n)", self.rule_normal_restitution, 0.0, 1.0)
         check_range("rule_max_tangential_restitution (r_t^m)", self.rule_max_tangential_restitution, -1.0, 1.0)
+
+    @classmethod
+    def batch_compatible(cls, laws):
+        """The laws of a batch with one ``compiled_model`` (``roughgas._pytree.stack`` calls
+        this before stacking): unchanged when they agree, else all ``MIXED_MODELS``."""
+        if len({law.compiled_model for law in laws}) <= 1:
+            return list(laws)
+        return [dataclasses.replace(law, compiled_model=MIXED_MODELS) for law in laws]
 
     # short names for formulas
     @property
@@ -355,7 +426,8 @@ class PairForces(eqx.Module):
         force: force on particle i [force], shape (..., 2) (minus it on j).
         torque: torque on each of i and j about z [force length].
         xi: tangential history after this step (0 outside contact): spring displacement
-            [length] (cundall_strack) or the force ratio lambda (impulse_ratio).
+            [length] (cundall_strack) or the tangential impulse still to deliver, R [impulse]
+            (impulse_ratio).
         budget: work budget H after this step [energy] (impulse_ratio; 0 otherwise).
         overlap: delta = 2a - |r_ij| [length] (<= 0 when apart; exactly 0 for padding).
         normal_trial: k_n delta + gamma_n g_n before clipping [force] (its sign change locates
@@ -394,17 +466,75 @@ def _apse_time(law: ContactLaw):
     return 0.5 * theta / w0
 
 
-def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, lam_prev, h_prev,
-                   dt, overlap):
-    """F_t, lambda and H of the impulse_ratio law for one step (module docstring).
+def _remaining_normal_impulse(law: ContactLaw, overlap, g_n, f_n, a_c):
+    """Normal impulse the clipped spring-dashpot still delivers from (delta, delta' = g_n) [impulse].
 
-    lambda and H are set at first touch from the half-step (pre-contact) velocities, resolved
+    The pair's radial motion m_eff delta'' = -k_n delta - gamma_n delta' - m_eff a_c, with
+    a_c = g_t^2 / |r| the centrifugal acceleration of the orbiting pair (held at its present
+    value: it shortens grazing pulses), runs until F_n = k_n delta + gamma_n delta' = 0, at s_e
+    from now; the impulse is m_eff (g_n - delta'(s_e)) - m_eff a_c s_e. With y = delta + a_c / w0^2
+    the motion is the free oscillator: w0^2 = k_n / m_eff, beta = gamma_n / (2 m_eff),
+    y(s) = exp(-beta s) (y0 c(s) + (g_n + beta y0) e(s)), y'(s) = exp(-beta s) (g_n c(s) -
+    (beta g_n + w0^2 y0) e(s)), where c = cos(w s), e = sin(w s) / w with w^2 = w0^2 - beta^2
+    (cosh, sinh for w^2 < 0; 1, s at w = 0), and F_n / m_eff = w0^2 y + 2 beta y' - a_c. s_e: the
+    root without a_c (closed form: e / c = -T / S below) and two Newton steps. From first touch
+    at a_c = 0 it gives (1 + r_n) m_eff v0. 0 where F_n = 0.
+    """
+    m_eff = 0.5 * law.mass
+    w0sq = law.normal_stiffness / m_eff
+    beta = law.normal_damping / (2.0 * m_eff)
+    wsq = w0sq - beta**2
+    y0 = overlap + a_c / w0sq
+    tt = w0sq * y0 + 2.0 * beta * g_n
+    ss = (w0sq - 2.0 * beta**2) * g_n - beta * w0sq * y0
+    scale = 1e-9 * w0sq
+    under = wsq > scale
+    over = wsq < -scale
+    w = jnp.sqrt(jnp.where(under, wsq, 1.0))
+    kap = jnp.sqrt(jnp.where(over, -wsq, 1.0))
+
+    def ce(t):
+        c = jnp.where(under, jnp.cos(w * t), jnp.where(over, jnp.cosh(kap * t), 1.0))
+        e = jnp.where(under, jnp.sin(w * t) / w, jnp.where(over, jnp.sinh(kap * t) / kap, t))
+        return c, e
+
+    def motion(t):
+        c, e = ce(t)
+        k = jnp.exp(-beta * t)
+        y = k * (y0 * c + (g_n + beta * y0) * e)
+        yd = k * (g_n * c - (beta * g_n + w0sq * y0) * e)
+        return y, yd
+
+    # underdamped: w s = atan2(T w, -S), in (0, pi) while T > 0
+    s_u = jnp.arctan2(tt * w, -ss) / w
+    # overdamped: tanh(kappa s) / kappa = -T / S (S < 0 once T > 0 along the slow mode)
+    x = jnp.where(ss < 0, -tt * kap / jnp.where(ss < 0, ss, -1.0), 1.0)
+    s_o = jnp.arctanh(jnp.clip(x, 0.0, 1.0 - 1e-15)) / kap
+    s_c = jnp.where(ss < 0, -tt / jnp.where(ss < 0, ss, -1.0), 0.0)
+    s0 = jnp.where(under, s_u, jnp.where(over, s_o, s_c))
+    s_e = s0
+    for _ in range(2):
+        y, yd = motion(s_e)
+        f = w0sq * y + 2.0 * beta * yd - a_c
+        df = (w0sq - 4.0 * beta**2) * yd - 2.0 * beta * w0sq * y
+        s_e = jnp.clip(s_e - f / jnp.where(df < 0, df, -1.0), 0.0, s0)
+    _, v_end = motion(s_e)
+    return jnp.where(f_n > 0, jnp.maximum(m_eff * (g_n - v_end - a_c * s_e), 0.0), 0.0)
+
+
+def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, lam_prev, h_prev,
+                   dt, overlap, g_n, g):
+    """F_t, R (tangential impulse still to deliver) and H of the impulse_ratio law for one step,
+    and the factor its normal force is raised by (module docstring).
+
+    R = J_t* and H are set at first touch from the half-step (pre-contact) velocities, resolved
     on the normal the pair will have at its largest overlap (the apse, half the force pulse
     after first touch, estimated on straight lines): a contact turns its normal by
     ~ g_t t_n / d, and the hard-sphere rule the soft collision is compared with lives in the
     apse frame (the pulse is symmetric about it; first-touch velocities would put r_t 0.07
-    low at 85 deg, g t_n / d = 1e-3). The kick I = lambda F_n dt is scaled by s in [0, 1] so
-    that its work dW = I g_ct + I^2 / (2 m_t) stays within max(H, 0).
+    low at 85 deg, g t_n / d = 1e-3). The kick I = lambda_k F_n dt is scaled by s in [0, 1] so
+    that its work dW = I g_ct + I^2 / (2 m_t) stays within max(H, 0). ``g`` is v_i - v_j at the
+    new time (the dashpot's), whose tangential part sets the centrifugal g_t^2 / |r|.
     """
     from .collision import CollisionRule, tangential_coupling, tangential_restitution
 
@@ -438,7 +568,25 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     # |lambda| <= mu holds analytically (r_t >= r_t^C); the clip removes round-off above mu
     lam0 = jnp.where(approach, jnp.clip(lam0, -law.friction, law.friction), 0.0)
     h0 = jnp.where(approach, -(1.0 - BUDGET_SLACK) * (1.0 - r_t**2) * 0.5 * m_t * g_ct_a**2, 0.0)
-    lam = jnp.clip(jnp.where(new, lam0, lam_prev), -law.friction, law.friction)
+    m_eff = 0.5 * law.mass
+    # the rule's tangential impulse J_t* = lambda (1 + r_n) m_eff g_n0 (at mu = inf -(1 + r_t) m_t g_ct0,
+    # whatever g_n0): the history slot holds what is left of it, R
+    j_t = lam0 * (1.0 + r_n) * m_eff * g_n0
+    rest = jnp.where(new, jnp.where(approach, j_t, 0.0), lam_prev)
+    # this step's ratio: what is left over the normal impulse still to come, J_rem (from the
+    # oscillator's state, ``_remaining_normal_impulse``) plus half of this sample (velocity Verlet
+    # applies it for dt centred on now); a sample that exceeds it is the last and delivers all of R
+    r2 = jnp.maximum(jnp.sum(r_ij * r_ij, axis=-1), 1e-300)
+    g_t = (r_ij[..., 0] * g[..., 1] - r_ij[..., 1] * g[..., 0]) / jnp.sqrt(r2)
+    j_rem = _remaining_normal_impulse(law, overlap, g_n, f_n, g_t**2 / jnp.sqrt(r2))
+    lam = rest / jnp.maximum(j_rem + 0.5 * f_n * dt, jnp.maximum(f_n * dt, 1e-300))
+    # where R needs more than mu F_n (a sliding contact whose normal impulse falls short of the
+    # rule's), the normal force is raised with it, by at most NORMAL_BOOST (1 - r_n)
+    mu_f = jnp.where(jnp.isinf(law.friction), 1.0, law.friction)
+    boost = jnp.where(jnp.isinf(law.friction) | (law.friction <= 0), 1.0,
+                      jnp.clip(jnp.abs(lam) / mu_f, 1.0, 1.0 + NORMAL_BOOST * (1.0 - r_n)))
+    lam = jnp.clip(lam, -law.friction, law.friction)
+    f_n = boost * f_n
     h = jnp.where(new, h0, h_prev)
     kick = lam * f_n * dt
     # slip along the kick before it (p < 0: the kick brakes) and the largest slip it may leave:
@@ -460,9 +608,31 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     b = kick * g_ct_half
     work = s * b + s * s * a
     f_t = s * lam * f_n
-    lam = jnp.where(contact, lam, 0.0)
+    rest = jnp.where(contact, rest - f_t * dt, 0.0)
     h = jnp.where(contact, h - work, 0.0)
-    return f_t, lam, h
+    return f_t, rest, h, boost
+
+
+def _cundall_strack(law: ContactLaw, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev, trial_prev,
+                    dt):
+    """F_t and the spring xi of the Cundall-Strack law for one step (module docstring; the onset
+    and end corrections of ``pair_forces``)."""
+    xi = jnp.where(new, g_ct_half * u * dt, xi_prev + g_ct_half * dt)
+    xi = jnp.where(contact, xi, 0.0)
+    k_t = law.tangential_stiffness
+    f_t_trial = -k_t * xi
+    mu = law.friction
+    # cap mu F_n, with mu = inf giving inf while F_n > 0 and 0 once F_n = 0 (never inf * 0)
+    cap = jnp.where(f_n > 0, jnp.where(jnp.isinf(mu), jnp.inf, jnp.where(jnp.isinf(mu), 0.0, mu) * f_n), 0.0)
+    sliding = jnp.abs(f_t_trial) > cap
+    f_t = jnp.where(sliding, jnp.sign(f_t_trial) * cap, f_t_trial)
+    k_pos = k_t > 0
+    xi = jnp.where(sliding, -f_t / jnp.where(k_pos, k_t, 1.0), xi)
+    pulse_prev = contact_prev & (trial_prev > 0)
+    ended = pulse_prev & (f_n <= 0) & safe
+    u_e = jnp.clip(trial_prev / jnp.where(ended, trial_prev - trial, 1.0), 0.0, 1.0)
+    f_t = f_t + jnp.where(ended, (u_e - 0.5) * (-k_t * xi_prev), 0.0)
+    return f_t, xi
 
 
 def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_prev, trial_prev, radius, dt, valid=True,
@@ -510,27 +680,23 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
     trial = law.normal_stiffness * overlap + weight * law.normal_damping * g_n
     f_n = jnp.where(contact, jnp.maximum(trial, 0.0), 0.0)
     trial = jnp.where(safe, trial, 0.0)
-    xi = jnp.where(new, g_ct_half * u * dt, xi_prev + g_ct_half * dt)
-    xi = jnp.where(contact, xi, 0.0)
-    k_t = law.tangential_stiffness
-    f_t_trial = -k_t * xi
-    mu = law.friction
-    # cap mu F_n, with mu = inf giving inf while F_n > 0 and 0 once F_n = 0 (never inf * 0)
-    cap = jnp.where(f_n > 0, jnp.where(jnp.isinf(mu), jnp.inf, jnp.where(jnp.isinf(mu), 0.0, mu) * f_n), 0.0)
-    sliding = jnp.abs(f_t_trial) > cap
-    f_t = jnp.where(sliding, jnp.sign(f_t_trial) * cap, f_t_trial)
-    k_pos = k_t > 0
-    xi = jnp.where(sliding, -f_t / jnp.where(k_pos, k_t, 1.0), xi)
-    pulse_prev = contact_prev & (trial_prev > 0)
-    ended = pulse_prev & (f_n <= 0) & safe
-    u_e = jnp.clip(trial_prev / jnp.where(ended, trial_prev - trial, 1.0), 0.0, 1.0)
-    f_t = f_t + jnp.where(ended, (u_e - 0.5) * (-k_t * xi_prev), 0.0)
-    f_t_ir, lam, h = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, xi_prev,
-                                    budget_prev, dt, overlap)
-    ratio = law.tangential_model == _IMPULSE_RATIO
-    f_t = jnp.where(ratio, f_t_ir, f_t)
-    xi = jnp.where(ratio, lam, xi)
-    budget = jnp.where(ratio, h, 0.0)
+    model = law.compiled_model
+    if model != "impulse_ratio":
+        f_t_cs, xi_cs = _cundall_strack(law, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev,
+                                        trial_prev, dt)
+    if model != "cundall_strack":
+        f_t_ir, rest, h, boost = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new,
+                                                contact, xi_prev, budget_prev, dt, overlap, g_n, g)
+    if model == "cundall_strack":
+        f_t, xi, budget = f_t_cs, xi_cs, jnp.zeros_like(overlap)
+    elif model == "impulse_ratio":
+        f_t, xi, budget, f_n = f_t_ir, rest, h, boost * f_n
+    else:  # MIXED_MODELS: both laws evaluated, one selected per pair
+        ratio = law.tangential_model == _IMPULSE_RATIO
+        f_t = jnp.where(ratio, f_t_ir, f_t_cs)
+        xi = jnp.where(ratio, rest, xi_cs)
+        budget = jnp.where(ratio, h, 0.0)
+        f_n = jnp.where(ratio, boost * f_n, f_n)
     force = -f_n[..., None] * n + f_t[..., None] * t
     torque = radius * f_t
     return PairForces(force=force, torque=torque, xi=xi, budget=budget, overlap=overlap, normal_trial=trial,
