@@ -3,9 +3,11 @@ impulse_ratio law (revision REV, default a44ed35) against the current code with 
 
 N = 11025, phi = 0.34, paper-fig2-rtm0.4 (mu = 0.5), windowed stepping, default numerics, from the
 lattice without equilibration, DURATION time units. Each round starts one fresh process per code
-version; a process compiles once (a first short run) and then times its runs. In the current code
-the tangential model is a traced field of the contact law, so both laws run through one compiled
-program, alternating in the same process: their ratio is the reliable number. The current
+version; a process compiles once (a first short run) and then times its runs. At the commit of
+law_cost.json (27e1b1a) the tangential model was a traced field of the contact law, so both laws
+ran through one compiled program, alternating in the same process: their ratio is the reliable
+number. Since b5f763e each law compiles alone (``ContactLaw.compiled_model``): a re-run times two
+programs, each without the other law's cost. The current
 cundall_strack run against the old code gives the host-loop and law-dispatch overhead (the old
 code's only law was the spring). Writes law_cost.json beside this script.
 
