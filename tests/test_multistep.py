@@ -221,3 +221,24 @@ def test_window_capacity_grows_after_overflow(monkeypatch):
     assert w.info["window_fallbacks"] > 0 and w.info["stepping"] == "windowed"
     np.testing.assert_allclose(w.T_tr, u.T_tr, rtol=1e-5)
     np.testing.assert_array_equal(w.collisions, u.collisions)
+
+
+def test_fast_disc_takes_sub_windows_without_a_redo():
+    """A disc fast enough to cross skin / 2 within one window (v = 10, 100 steps of 5e-4: 0.5 d
+    against 0.15 d) hits a resting one inside it. Before sub-windows this window always failed
+    its skin check and was redone uniformly (the phi = 0.05 gas: every window); now it is split
+    (m = floor(0.8 x 0.15 / (10 x 5e-4)) = 24 steps) and equals the uniform steps (bound 1e-9 as
+    above), with no redo; B was hit (elastic smooth head-on: it leaves at ~A's speed)."""
+    box = 40.0
+    x = np.array([[10.0, 20.0], [11.3, 20.0], [20.0, 10.0], [30.0, 30.0], [5.0, 35.0]])
+    v = np.zeros_like(x)
+    v[0, 0] = 10.0
+    law = ContactLaw.from_restitution(1.0, -1.0, math.inf, 0.01, 1.0, 0.4)
+    cfg, params, s = _setup(x, v, np.zeros(len(x)), box, law, 0.01 / 20, 5)
+    window_try, window, uniform = _cradle_fns(cfg, 100)
+    assert not bool(window_try(s, params)[1])  # one undivided window cannot hold
+    a, b = window(s, params), uniform(s, params)
+    assert float(jnp.max(jnp.abs(a.position - b.position))) < 1e-9
+    assert float(jnp.max(jnp.abs(a.velocity - b.velocity))) < 1e-9
+    assert int(a.fallbacks) == 0 and int(a.step) == int(b.step) == 100
+    assert float(b.velocity[1, 0]) > 9.0
