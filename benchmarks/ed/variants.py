@@ -1,8 +1,9 @@
 """Kernel variants tried for speed against this tree's kernel, alternating in one process (variants.json).
 
 Each ``variants/NAME.patch`` is a change of ``src/roughgas/ed_kernel.py`` (a unified diff against
-the kernel of commit 0d04f1c, recorded in the result; walls_and_predict_by_selects is in the
-kernel since, so run the script at 0d04f1c to repeat the table); the script applies it to a copy of this tree's
+the kernel of the commit recorded in the result: 0d04f1c for variants.json, a9d1521 for
+crossing_by_selects in variants_crossing.json; the kept ones are in the kernel since, so run the
+script at that commit to repeat a table); the script applies it to a copy of this tree's
 kernel, imports the copy as roughgas._ed_kernel_NAME (sharing the package's other modules) and
 runs it and the unchanged kernel ("base") in turn from one driven steady state (N = 11025,
 phi = 0.34, paper-fig2-rtm0.4: the state of speed.py), ``--time`` time units per run, ``--repeats``

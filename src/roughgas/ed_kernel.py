@@ -369,8 +369,7 @@ def _collide(i, j, nx, ny, vel, w, r_n, rtm, mu, q, a, m):
             rc = math.inf
         else:
             rc = -1.0
-        if rc < rt:
-            rt = rc
+        rt = rc if rc < rt else rt
     jn = -0.5 * m * (1.0 + r_n) * gn
     jt = -m * (q * (1.0 + rt) / (2.0 * (1.0 + q))) * gct
     ix = jn * nx + jt * tx
@@ -649,26 +648,18 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, M, m, q, r_n, rtm
                 kind = ev_kind[i]
                 _move(i, t, pos, vel, tl)
                 c_old = cx[i] * M + cy[i]
-                if kind == 1:
-                    cx[i] += 1
-                    if cx[i] == M:
-                        cx[i] = 0
-                        pos[i, 0] -= box
-                elif kind == 2:
-                    cx[i] -= 1
-                    if cx[i] < 0:
-                        cx[i] = M - 1
-                        pos[i, 0] += box
-                elif kind == 3:
-                    cy[i] += 1
-                    if cy[i] == M:
-                        cy[i] = 0
-                        pos[i, 1] -= box
-                else:
-                    cy[i] -= 1
-                    if cy[i] < 0:
-                        cy[i] = M - 1
-                        pos[i, 1] += box
+                # the new cell and the periodic wrap by selects (which wall is a coin toss; 1.06x,
+                # the same trajectory: benchmarks/ed/variants_crossing.json)
+                gx = cx[i] + (1 if kind == 1 else 0) - (1 if kind == 2 else 0)
+                gy = cy[i] + (1 if kind == 3 else 0) - (1 if kind == 4 else 0)
+                hx = gx == M
+                lx = gx < 0
+                hy = gy == M
+                ly = gy < 0
+                cx[i] = 0 if hx else (M - 1 if lx else gx)
+                cy[i] = 0 if hy else (M - 1 if ly else gy)
+                pos[i, 0] -= box if hx else (-box if lx else 0.0)
+                pos[i, 1] -= box if hy else (-box if ly else 0.0)
                 _cell_remove(head, nxt, prv, c_old, i)
                 _cell_insert(head, nxt, prv, cx[i] * M + cy[i], i)
                 counts[_C_CROSS] += 1
