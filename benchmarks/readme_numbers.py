@@ -406,6 +406,11 @@ NUMBERS = [
     Number(_S, "10 steps per contact put R {}% (phi = 0.05) and {}% (phi = 0.34) off",
            lambda: (error_cost("dilute", 1.0, 10.0)["err_R"], error_cost("dense", 1.0, 10.0)["err_R"]),
            lambda x: f"{100 * x:+.1f}"),
+    # the CLI's persistent compilation cache (benchmarks/simulator/compile_cache.json)
+    Number("Command line", "the demo took {} s of wall time with an empty cache and {} s with it, the dilute scene "
+                           "{} s and {} s",
+           lambda: tuple(r["process_wall_s"] for s in ("demo", "dilute")
+                         for r in load_json(f"{SIMULATOR}/compile_cache.json")["rows"] if r["scene"] == s), ".1f"),
     # every engine against ED (benchmarks/ed/vs_engines.json): the default soft row
     Number("Event-driven hard discs", "`impulse_ratio` law and numerics get T_tr {} +- {}%, T_rot {} +- {}% and R {} +- {}% (the",
            lambda: tuple(vs_engines_default()[f"{k}_err_rel{e}"] for k in ("T_tr", "T_rot", "R") for e in ("", "_sigma")),

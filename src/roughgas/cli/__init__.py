@@ -1,5 +1,8 @@
 """The ``roughgas`` command line: one module per subcommand, each with ``register(subparsers)``.
 
+Compiled programs are kept in JAX's persistent compilation cache (``roughgas._cache``:
+~/.cache/roughgas/xla, or $ROUGHGAS_COMPILATION_CACHE; "off" disables it).
+
 Errors in user input (ParameterError, a missing file) print one line on stderr and exit 2;
 there is no traceback for a user's mistake.
 """
@@ -41,6 +44,11 @@ class _OneLineErrorParser(argparse.ArgumentParser):
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # compiled programs persist across runs (roughgas._cache: most of a short run is compilation);
+    # ROUGHGAS_COMPILATION_CACHE=off disables it
+    from .._cache import enable_compilation_cache
+
+    enable_compilation_cache()
     try:
         return int(args.func(args) or 0)
     except (ParameterError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as exc:
