@@ -85,7 +85,7 @@ DEFAULT_WINDOW_FRACTION = 0.06  # fine-step subsystem of a window, discs (and pa
 MAX_WINDOW_FRACTION = 0.5  # beyond this share of discs in fine steps a run steps uniformly
 
 #: Incremented each time a chunk function is traced (tests check that runs do not recompile).
-TRACE_COUNT = {"advance": 0, "equilibrate": 0}
+TRACE_COUNT = {"advance": 0}
 
 
 class SimulationError(ParameterError):

@@ -56,17 +56,11 @@ def _window(cfg: ig.Config, s, params, n_steps):
     return _steps(cfg, s, params, n_steps)
 
 
-def _equilibrate_fn(cfg: ig.Config):
-    def f(state, params, n_steps, window_steps):
-        sim.TRACE_COUNT["equilibrate"] += 1
-        state = jax.lax.fori_loop(0, n_steps // window_steps, lambda _, s: _window(cfg, s, params, window_steps), state)
-        return _steps(cfg, state, params, n_steps % window_steps)
-
-    return f
-
-
 def _advance_fn(cfg: ig.Config, max_samples: int):
-    def f(state, params, keys, n_samples, cycles, kick_interval):
+    """The chunk: n_samples x (cycles x (window of kick_interval steps, kick), observe), then
+    tail_steps uniform steps (0 in production; the equilibration's n % kick_interval, ``_chunk``)."""
+
+    def f(state, params, keys, n_samples, cycles, kick_interval, tail_steps):
         sim.TRACE_COUNT["advance"] += 1
         b = state.step.shape[0]
 
@@ -91,7 +85,8 @@ def _advance_fn(cfg: ig.Config, max_samples: int):
             "momentum": jnp.zeros((b, max_samples, 2), dtype),
             "E_elastic": jnp.zeros((b, max_samples), dtype),
         }
-        return jax.lax.fori_loop(0, n_samples, sample, (state, buf))
+        state, buf = jax.lax.fori_loop(0, n_samples, sample, (state, buf))
+        return _steps(cfg, state, params, tail_steps), buf
 
     return f
 
@@ -114,13 +109,15 @@ def _helper(name: str, cfg: ig.Config):
 
 
 def _compiled(kind: str, cfg: ig.Config, example_args, *extra):
-    """AOT-compiled chunk function, cached per (kind, cfg, shapes); returns (fn, compile_s)."""
+    """AOT-compiled chunk function, cached per (kind, cfg, shapes); returns (fn, compile_s).
+
+    Equilibration and production share the "advance" chunk (``_chunk``)."""
     shapes = tuple((x.shape, str(x.dtype)) for x in jax.tree_util.tree_leaves(example_args))
     key = (kind, cfg, extra, shapes)
     if key in _COMPILED:
         return _COMPILED[key], 0.0
     t0 = time.perf_counter()
-    fn = _equilibrate_fn(cfg) if kind == "equilibrate" else _advance_fn(cfg, *extra)
+    fn = _advance_fn(cfg, *extra)
     compiled = jax.jit(fn, **JIT_OPTIONS).lower(*example_args).compile()
     _COMPILED[key] = compiled
     return compiled, time.perf_counter() - t0
@@ -298,17 +295,19 @@ class SoftSphere(Engine):
             z = st.z
             clean = eqx.tree_at(lambda y: (y.overflow, y.max_overlap), z,
                                 (jnp.zeros_like(z.overflow), jnp.zeros_like(z.max_overlap)))
+            k = num.kick_interval
             if kind == "equilibrate":
-                args = (plan.params_eq, jnp.asarray(n, jnp.int32), jnp.asarray(num.kick_interval, jnp.int32))
-                new, wall = self._call(st, kind, clean, args)
-                obs = None
-                steps = n
+                # the driven chunk with the elastic smooth law and xi0 = 0 (each kick adds exactly
+                # 0), so a shape compiles once: n // k windows as one sample, n % k uniform steps
+                params, n_samples, cycles, tail, steps = plan.params_eq, 1, n // k, n % k, n
             else:
-                k = num.kick_interval
-                args = (plan.params_run, plan.keys, jnp.asarray(n, jnp.int32),
-                        jnp.asarray(num.steps_per_sample // k, jnp.int32), jnp.asarray(k, jnp.int64))
-                (new, obs), wall = self._call(st, kind, clean, args, (num.samples_per_chunk,))
+                params, n_samples, cycles, tail = plan.params_run, n, num.steps_per_sample // k, 0
                 steps = n * num.steps_per_sample
+            args = (params, plan.keys, jnp.asarray(n_samples, jnp.int32), jnp.asarray(cycles, jnp.int32),
+                    jnp.asarray(k, jnp.int64), jnp.asarray(tail, jnp.int32))
+            (new, obs), wall = self._call(st, "advance", clean, args, (num.samples_per_chunk,))
+            if kind == "equilibrate":
+                obs = None
             if bool(jnp.any(new.overflow)):
                 st.reallocations += 1
                 self._reallocate(plan, st, needed=int(jnp.max(new.pairs.n_pairs)))
