@@ -23,8 +23,8 @@ from roughgas.contact import ContactLaw
 K = 20  # steps per window (the engine's kick interval at default numerics)
 
 
-def _setup(position, velocity, spin, box, law, dt, capacity):
-    spec, _ = nb.allocate(jnp.asarray(position), box, 1.0, 0.3, min_pairs_per_particle=2.0)
+def _setup(position, velocity, spin, box, law, dt, capacity, pair_capacity=None):
+    spec, _ = nb.allocate(jnp.asarray(position), box, 1.0, 0.3, pair_capacity=pair_capacity, min_pairs_per_particle=2.0)
     cfg = ig.Config(spec=spec, radius=0.5, mass=1.0, inertia_factor=0.4, skin=0.3,
                     window_particles=capacity, window_pairs=capacity)
     params = ig.Params(law, 0.0, dt, K * dt)
@@ -117,7 +117,9 @@ def _cradle(gap_cd):
     v = np.zeros_like(x)
     v[0, 0] = 1.0
     law = ContactLaw.from_restitution(1.0, -1.0, math.inf, 0.01, 1.0, 0.4)
-    return _setup(x, v, np.zeros(len(x)), box, law, 0.01 / 20, 5)
+    # one pair capacity for both gaps (allocate sizes 19 and 20 from the positions), so both
+    # share one shape and compile once; padding pairs add exact zeros
+    return _setup(x, v, np.zeros(len(x)), box, law, 0.01 / 20, 5, pair_capacity=20)
 
 
 @functools.lru_cache(maxsize=None)
@@ -208,9 +210,8 @@ def test_window_capacity_grows_after_overflow(monkeypatch):
     """A subsystem capacity of 8 discs (below the ~20-40 a window needs at N = 400): the
     overflowing windows are redone uniformly, the capacity grows after the first chunk, and the
     run equals the uniform one (same tolerance as test_run_level_windowed_equals_uniform: with
-    no equilibration here chaos has 1 time unit instead of 1.5 to amplify round-off). No
-    equilibration: the small capacities then compile only the driven chunk (the uniform one is
-    test_run_level_windowed_equals_uniform's compiled shape)."""
+    no equilibration here chaos has 1 time unit instead of 1.5 to amplify round-off). The
+    uniform run is test_run_level_windowed_equals_uniform's compiled shape."""
     from roughgas.scenes import load_scene
 
     base = {**RUN_BASE, "protocol.equilibration_time": 0.0}

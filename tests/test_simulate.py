@@ -7,8 +7,8 @@ Most tests share one compiled shape (N = 400 at phi = 0.34, batch of 1, 2 sample
 cached per shape for the whole session, and tests/test_multistep.py and tests/test_fit.py run
 N = 400 at phi = 0.34 with 2 samples per chunk too, so the suite compiles this shape once (each
 compilation costs ~20 s of CPU; a run of 10 time units at N = 400 ~3 s).
-Tests that need their own shape skip the equilibration where it is not what they test (it
-is a second compiled function).
+Tests that need their own shape skip the equilibration where it is not what they test (run
+time only: equilibration runs through the same compiled chunk as the driven run).
 """
 
 import math
@@ -188,9 +188,8 @@ def test_neighbor_overflow_recovered_with_same_answer():
     """A capacity of 1 neighbour per particle (~2.3 needed) overflows; the host loop grows it and
     repeats the chunk. Extra candidate pairs add exact zeros, so the trajectory is the same.
 
-    No equilibration: the overflow then happens in a driven chunk (kicks, sampling), and the
-    two capacities compile only that chunk function (the small one twice: before and after
-    the re-allocation) instead of the equilibration's too."""
+    No equilibration: the overflow then happens in a driven chunk (kicks, sampling); the small
+    capacity compiles the chunk twice (before and after the re-allocation)."""
     no_eq = {"protocol.equilibration_time": 0.0}
     big = sim.run(scene(**no_eq))  # default capacity: the module's compiled shape
     small = sim.run(scene(**no_eq, **{"numerics.neighbor_capacity": 1}))
@@ -208,8 +207,8 @@ def test_batch_equals_individual_runs():
     runs choose the same kick interval and dt, checked first.) vmap reorders a few floating-point
     reductions, and the gas is chaotic (round-off grows ~ e^{lambda t}, lambda ~ a few nu):
     measured 9e-10 relative after 2 time units with the 1 time unit of equilibration before
-    them; tolerance 1e-6.) No equilibration here (the batch of 2 is its own compiled shape;
-    the equilibration would be a second compiled function): 2 time units of chaos instead of 3,
+    them; tolerance 1e-6.) No equilibration here (run time; the batch of 2 is its own
+    compiled shape): 2 time units of chaos instead of 3,
     so the round-off grows less than measured, and the tolerance holds a fortiori."""
     a = scene(**{"collision.normal_restitution": 0.7, "protocol.seed": 1, "numerics.contact_time": 0.006,
                  "driving.xi0": 0.5, "protocol.equilibration_time": 0.0})
@@ -263,7 +262,7 @@ def test_dense_elastic_gas_phi_07():
     """phi = 0.7 (chi = 7.7, nu ~ 24): the engine keeps the energy and the overlap bound.
 
     The scene is the elastic smooth gas of the equilibration itself, so the equilibration is
-    skipped (it would be a second compiled function of this shape): the run starts from the
+    skipped (it would repeat the run): the run starts from the
     lattice and is checked from its first step."""
     r = sim.run(elastic(-1.0, **{"particles.area_fraction": 0.7, "protocol.duration": 0.5,
                                  "protocol.equilibration_time": 0.0, "protocol.sample_interval": 0.05}))
