@@ -273,6 +273,11 @@ def contact_grid(run: str, key: str) -> float:
     return load_json("benchmarks/contact/rt_grid.json")["runs"][run][key]
 
 
+def contact_grazing(angle: int, numerics: str) -> float:
+    """Largest slip error of impulse_ratio at one angle beyond the grid (benchmarks/contact/rt_grid.json)."""
+    return load_json("benchmarks/contact/rt_grid.json")[f"grazing_{angle}deg"][f"impulse_ratio {numerics}"]["max_error"]
+
+
 def ed_speed(variant: str, stat: str = "median") -> float:
     """Collisions per CPU second of a kernel variant in benchmarks/ed/profile.json (median, or min / max over runs)."""
     d = load_json("benchmarks/ed/profile.json")
@@ -290,6 +295,16 @@ def ed_split(kernel: str = "after") -> tuple:
     per_update = p["heap_updates"]["cycles"] / p["heap_updates"]["events"]
     own = [(p[k]["cycles"] - n * per_update * p[k]["events"]) / total for k, n in kinds.items()]
     return (*own, p["heap_updates"]["cycles"] / total, p["samples"]["cycles"] / total)
+
+
+def ed_driving_events(mode: str) -> tuple:
+    """benchmarks/ed/driving_at_events.json: the pair kicks' CPU time per collision over ``mode``'s, and
+    ``mode``'s T_tr and R changes against the pair kicks (fractions)."""
+    d = load_json("benchmarks/ed/driving_at_events.json")
+    rows = {r["mode"]: r for r in d["rows"]}
+    per = {m: r["cpu_s"] / r["collisions"] for m, r in rows.items()}
+    sm = d["summary_against_pair_kicks"][mode]
+    return per["pair_kicks"] / per[mode], sm["T_tr"]["ratio"] - 1, sm["R"]["ratio"] - 1
 
 
 def contact_max_deviation() -> float:
@@ -439,11 +454,15 @@ NUMBERS = [
            lambda: tuple(dsmc_R_low(f"paper-fig1-rtm{x}") for x in ("0.4", "0", "1")), pct(1), doc="docs/physics.md"),
     Number("Beyond the mean field", "T_tr is affected far less (at most {}%)", dsmc_mu_inf_T_err, pct(2),
            doc="docs/physics.md"),
-    Number("Soft-sphere simulator", "the outgoing slip of `impulse_ratio` is within {} of the rule's up to 80 deg ({} up "
-                                    "to 30 deg, {} at 85 deg",
-           lambda: (contact_grid("impulse_ratio default", "max_error_up_to_80deg"),
+    Number("Soft-sphere simulator", "the outgoing slip of `impulse_ratio` is within {} of the rule's at every angle "
+                                    "0-85 deg ({} up to 30 deg), {} at t_n / 4",
+           lambda: (contact_grid("impulse_ratio default", "max_error"),
                     contact_grid("impulse_ratio default", "max_error_up_to_30deg"),
-                    contact_grid("impulse_ratio default", "max_error")), ".2g"),
+                    contact_grid("impulse_ratio t_n/4", "max_error")), ".2g"),
+    Number("Soft-sphere simulator", "the error grows ({} at 86 deg, {} at 89 deg) but still falls as t_n -> 0 (89 deg: {} "
+                                    "at t_n / 4, {} at t_n / 16)",
+           lambda: (contact_grazing(86, "default"), contact_grazing(89, "default"), contact_grazing(89, "t_n/4"),
+                    contact_grazing(89, "t_n/16")), (".2g", ".2f", ".2g", ".2g")),
     Number("Soft-sphere simulator", "R = {} +- {} against the event-driven engine's {} +- {} ({} +- {}%;",
            lambda: (dense_vs_ed("soft impulse_ratio")["R"], dense_vs_ed("soft impulse_ratio")["R_err"],
                     load_json("benchmarks/contact/dense_vs_ed.json")["ed_combined"]["R"],
@@ -459,9 +478,8 @@ NUMBERS = [
            lambda: (dense_vs_ed("soft cundall_strack")["R"], 100 * dense_vs_ed("soft cundall_strack")["R_dev"],
                     100 * dense_vs_ed("soft impulse_ratio")["T_tr_dev"], 100 * dense_vs_ed("soft impulse_ratio")["T_tr_dev_err"]),
            (".3f", "+.1f", "+.1f", ".1f")),
-    Number("Soft-sphere simulator", "within {} everywhere at t_n / 4; the old `cundall_strack` law is off by up to {} on",
-           lambda: (contact_grid("impulse_ratio t_n/4", "max_error"), contact_grid("cundall_strack default", "max_error")),
-           (".3f", ".2f")),
+    Number("Soft-sphere simulator", "the old `cundall_strack` law is off by up to {} on",
+           lambda: (contact_grid("cundall_strack default", "max_error"),), ".2f"),
     Number("Soft-sphere contact", "up to {} at the kink, and the impact-averaged r_t is {} against {} for the rule",
            lambda: (contact_max_deviation(), *contact_averages()), (".2f", ".3f", ".3f"), doc="docs/physics.md"),
     Number("Beyond the mean field", "the global T_tr is {}-{}% higher at N = 2000 to 40000, the temperature relative "
@@ -481,6 +499,9 @@ NUMBERS = [
            lambda: (ed_speed("after"), ed_speed("after", "min"), ed_speed("after", "max"),
                     ed_speed("after") / ed_speed("before"), *ed_split(), ed_speed("after, ed_kicks 0.25")),
            (sci(2), sci(2), sci(2), ".2f", pct(0), pct(0), pct(0), pct(0), pct(0), pct(0), sci(2))),
+    Number("Event-driven hard discs", "the noise given at each disc's own collisions would need {}x less CPU per "
+                                      "collision but moves T_tr by {}% and R by {}%",
+           lambda: ed_driving_events("at_collisions"), (".1f", pct(1), pct(1))),
     # the soft contact against the rule (benchmarks/contact/rt_vs_angle.csv)
     Number("Benchmarks", "largest deviation {} at the Coulomb kink", contact_max_deviation, ".2f"),
 ]
