@@ -223,9 +223,15 @@ def contact_laws(scenes, plan: Plan):
 def batch_params(scenes, plan: Plan):
     """(params of the equilibration, params of the driven run, the scenes' contact laws): the
     traced ``integrator.Params`` of a batch (leading axis), from ``contact_laws``."""
-    laws, law_eq = contact_laws(scenes, plan)
+    laws, _ = contact_laws(scenes, plan)
     kdt = plan.kick_interval * plan.dt
-    params_eq = stack([ig.Params(law_eq, 0.0, plan.dt, kdt) for _ in scenes])
+    # contact_laws' elastic smooth law in each scene's tangential model (neither exerts a
+    # tangential force there): the equilibration's params then have the run's static structure
+    # (compiled_model) and run through the same compiled chunk (roughgas.engines._soft)
+    p = scenes[0].particles
+    eq_laws = [ContactLaw.from_restitution(1.0, -1.0, math.inf, plan.contact_time, p.mass, p.inertia_factor,
+                                           s.collision.tangential_model) for s in scenes]
+    params_eq = stack([ig.Params(law, 0.0, plan.dt, kdt) for law in eq_laws])
     params_run = stack([ig.Params(law, s.driving.xi0, plan.dt, kdt) for law, s in zip(laws, scenes)])
     return params_eq, params_run, laws
 
