@@ -406,6 +406,20 @@ NUMBERS = [
     Number(_S, "10 steps per contact put R {}% (phi = 0.05) and {}% (phi = 0.34) off",
            lambda: (error_cost("dilute", 1.0, 10.0)["err_R"], error_cost("dense", 1.0, 10.0)["err_R"]),
            lambda x: f"{100 * x:+.1f}"),
+    # the default law's cost against the spring in the peer run (peer.json, impulse_ratio rows)
+    Number(_S, "costs {}-{}x the spring per unit of\nsimulated time in this run (`impulse_over_spring`)",
+           lambda: (min(r["impulse_over_spring"] for r in load_json(f"{SIMULATOR}/peer.json")["impulse_ratio_rows"]),
+                    max(r["impulse_over_spring"] for r in load_json(f"{SIMULATOR}/peer.json")["impulse_ratio_rows"])), ".3g"),
+    # ED speed on the idle host (benchmarks/ed/speed.json)
+    Number("Event-driven hard discs", "{} collisions per CPU second in the default run ({}-{} over its 4 repeats), "
+                                      "{} with ed_kicks = 0.25",
+           lambda: (load_json("benchmarks/ed/speed.json")["default_run"]["collisions_per_cpu_s"],
+                    min(r["collisions_per_cpu_s"] for r in load_json("benchmarks/ed/speed.json")["runs"]
+                        if r["kicks_per_mft"] == 1.0 and r["cell_side_spacings"] < 0.7),
+                    max(r["collisions_per_cpu_s"] for r in load_json("benchmarks/ed/speed.json")["runs"]
+                        if r["kicks_per_mft"] == 1.0 and r["cell_side_spacings"] < 0.7),
+                    max(r["collisions_per_cpu_s"] for r in load_json("benchmarks/ed/speed.json")["runs"]
+                        if r["kicks_per_mft"] == 0.25)), sci(2)),
     # the CLI's persistent compilation cache (benchmarks/simulator/compile_cache.json)
     Number("Command line", "the demo took {} s of wall time with an empty cache and {} s with it, the dilute scene "
                            "{} s and {} s",
