@@ -21,7 +21,7 @@ against ``pair_kicks`` (the engine's default) with the same seed.
 
 The ``ed_driving`` key exists only at that commit (c4dbaae); to repeat the measurement:
 
-    git worktree add /tmp/ed_events c4dbaae && cd /tmp/ed_events
+    git worktree add ../ed_events c4dbaae && cd ../ed_events
     PYTHONPATH=src nice -n 5 python benchmarks/ed/driving_at_events.py --duration 1000
 """
 
