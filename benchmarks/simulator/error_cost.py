@@ -28,7 +28,8 @@ hashes differ from the checkout is re-run, so the study re-runs only what a code
 
     .venv/bin/python benchmarks/simulator/error_cost.py [dilute] [dense] [--table-only] [--force] [--reference]
 
-(--reference re-runs the references only; --force every point.) ~25 min at load 7.
+(--reference re-runs the references only; --force every point; EC_POINTS="1x10,2x20" visits only
+those grid points, in that order, keeping the other cached rows.) ~25 min at load 7.
 """
 
 from __future__ import annotations
@@ -209,7 +210,7 @@ def run_stage(stage, data, force) -> None:
         save_all(data)
     old = {(r["t_n_multiple"], r["steps_per_contact"]): r for r in st.get("rows", [])}
     rows, now = [], code_hashes()
-    for mult, spc in GRIDS[stage]:
+    for mult, spc in points(stage):
         r = old.get((mult, spc))
         if force or r is None or r.get("hashes") != now:
             try:
@@ -221,7 +222,17 @@ def run_stage(stage, data, force) -> None:
         done = {(q["t_n_multiple"], q["steps_per_contact"]) for q in rows}
         st["rows"] = rows + [x for k, x in old.items() if k not in done]  # keep cached points not yet revisited
         save_all(data)
-    st["rows"] = rows
+    st["rows"] = rows + [x for k, x in old.items() if k not in {(q["t_n_multiple"], q["steps_per_contact"]) for q in rows}]
+
+
+def points(stage):
+    """The grid points to (re)visit, in order: EC_POINTS="MULTxSTEPS,..." (e.g. "1x10,2x20") picks some
+    and their order (the others keep their cached rows, whatever their hashes), default all of GRIDS."""
+    sel = os.environ.get("EC_POINTS")
+    if not sel:
+        return GRIDS[stage]
+    want = [tuple(float(v) for v in p.split("x")) for p in sel.split(",")]
+    return [p for p in want if p in GRIDS[stage]]
 
 
 def save_all(data) -> None:
