@@ -9,6 +9,8 @@ Stages (each caches its results in results/<stage>.json; rerun a stage by deleti
     python benchmarks/engines/compare.py dsmc      # all 23 packaged paper scenes, N = 11025
     python benchmarks/engines/compare.py soft      # soft-sphere subset, N = 256
     python benchmarks/engines/compare.py speed     # cost vs error for paper-fig2-rtm0.4
+    python benchmarks/engines/compare.py speed-soft  # only the speed stage's soft row, from the
+                                                     # current soft.json (MF/DSMC rows kept)
     python benchmarks/engines/compare.py report    # table.md, speed.md, comparison.png
 
 Steady values: mean over t >= STEADY_FROM of each run, error = standard error over the
@@ -128,7 +130,8 @@ def stage_soft() -> dict:
         m = measured_steady_state(r, fraction=1.0 - STEADY_FROM / SOFT_DURATION)
         rows[sc.name] = {"T_tr": m["T_tr"], "T_tr_err": m["T_tr_err"], "R": m["R"], "R_err": m["R_err"]}
     info = results[0].info
-    return {"rows": rows, "N": SOFT_N, "duration": SOFT_DURATION, "wall_s": wall, "compile_s": info.get("compile_s"),
+    return {"rows": rows, "N": SOFT_N, "duration": SOFT_DURATION, "tangential_model": scenes[0].collision.tangential_model,
+            "wall_s": wall, "compile_s": info.get("compile_s"), "machine_after": machine(),
             "particle_steps_per_s": info.get("particle_steps_per_s"), "dt": info.get("dt"), "machine": machine()}
 
 
@@ -173,16 +176,33 @@ def stage_speed() -> dict:
                      "rms_T": float(np.sqrt(np.mean((vals[:, 0] / ref["T_tr"] - 1) ** 2))),
                      "rms_R": float(np.sqrt(np.mean((vals[:, 1] / ref["R"] - 1) ** 2))),
                      "collisions_per_s": float(np.sum([r.collisions[-1] for r in res]) / (cost * len(scenes)))})
-    soft = _load("soft")
-    if soft and name in soft["rows"]:
-        s = soft["rows"][name]
-        rows.append({"engine": "soft sphere", "config": f"N={soft['N']}, t={soft['duration']:g} (1 run of a batch of {len(soft['rows'])})",
-                     "wall_s": (soft["wall_s"] - (soft["compile_s"] or 0.0)) / len(soft["rows"]),
-                     "T_tr": s["T_tr"], "R": s["R"]})
+    rows += _soft_speed_rows(name, ref)
     for r in rows:
         r.setdefault("rms_T", abs(r["T_tr"] / ref["T_tr"] - 1))
         r.setdefault("rms_R", abs(r["R"] / ref["R"] - 1))
     return {"set": name, "reference": ref, "rows": rows, "machine": machine()}
+
+
+def _soft_speed_rows(name: str, ref: dict) -> list[dict]:
+    """The speed table's soft-sphere row, from the soft stage's batch: wall time after
+    compilation divided by the batch size; error against the DSMC reference ``ref``."""
+    soft = _load("soft")
+    if not (soft and name in soft["rows"]):
+        return []
+    s = soft["rows"][name]
+    return [{"engine": "soft sphere", "config": f"N={soft['N']}, t={soft['duration']:g} (1 run of a batch of {len(soft['rows'])})",
+             "wall_s": (soft["wall_s"] - (soft["compile_s"] or 0.0)) / len(soft["rows"]),
+             "T_tr": s["T_tr"], "R": s["R"], "rms_T": abs(s["T_tr"] / ref["T_tr"] - 1), "rms_R": abs(s["R"] / ref["R"] - 1),
+             "tangential_model": soft.get("tangential_model"), "machine": soft["machine"]}]
+
+
+def stage_speed_soft() -> dict:
+    """The speed stage with only its soft-sphere row replaced (the soft contact law changed;
+    the MF and DSMC rows and their timings are kept from results/speed.json)."""
+    sp = _load("speed")
+    sp["rows"] = [r for r in sp["rows"] if r["engine"] != "soft sphere"] + _soft_speed_rows(sp["set"], sp["reference"])
+    sp["soft_row_machine"] = _load("soft")["machine"]
+    return sp
 
 
 def report() -> None:
@@ -280,6 +300,9 @@ if __name__ == "__main__":
     for stage in stages:
         if stage == "report":
             report()
+            continue
+        if stage == "speed-soft":  # rewrites speed.json in place: never cached
+            _save("speed", stage_speed_soft())
             continue
         if _load(stage) is not None:
             print(f"{stage}: cached in {RESULTS / (stage + '.json')}")

@@ -11,19 +11,26 @@ Data (the paper's protocol, t = 0 at switch-on from T_tr = 1, T_rot = 0):
   * soft sphere: paper-fig2-rtm0.4, N = 256, 20 time units (``roughgas.simulate``).
 Each run is fitted alone with free = (rtm, mu), closure paper and closure coulomb.
 
-    python benchmarks/engines/fit_coulomb.py     # writes fit.md and results/fit.json
+    python benchmarks/engines/fit_coulomb.py              # writes fit.md and results/fit.json
+    python benchmarks/engines/fit_coulomb.py --soft-only  # rerun only the soft-sphere run and its
+                                                          # two fits; other rows kept from fit.json
 """
 
 from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+from _machine import machine  # noqa: E402
+
+SOFT_LABEL = "soft sphere N=256 paper-fig2-rtm0.4"
 
 
 def _rundata(name, result, scene):
@@ -33,7 +40,9 @@ def _rundata(name, result, scene):
     return RunData(result.t, result.T_tr, result.T_rot, driven_meanfield_params(scene), name=name)
 
 
-def main():
+def main(soft_only: bool = False):
+    """Run the fits; with ``soft_only`` keep the non-soft rows of results/fit.json (the soft
+    contact law changed, the synthetic and DSMC data did not) and rerun only the soft run."""
     import roughgas  # noqa: F401
     from roughgas import dsmc, simulate
     from roughgas.fit import fit, synthetic_run
@@ -42,20 +51,24 @@ def main():
     from roughgas.scenes import load_scene
 
     runs = []
+    old = json.loads((HERE / "results" / "fit.json").read_text()) if soft_only else None
     sc = load_scene("paper-fig2-rtm0.4").replace(**{"protocol.duration": 20.0})
     ts = np.arange(0, 20.0001, 0.1)
-    runs.append(("synthetic coulomb MF, 1% noise", synthetic_run(driven_meanfield_params(sc), ts, sigma=0.01, seed=3,
-                                                               closure="coulomb", name="synthetic"), sc))
-    for name in ("paper-fig2-rtm0.4", "paper-fig3-mu0.1"):
-        s = load_scene(name).replace(**{"protocol.duration": 20.0, "protocol.seed": 42})
-        runs.append((f"DSMC N=11025 {name}", _rundata(name, dsmc.run(s), s), s))
+    if not soft_only:
+        runs.append(("synthetic coulomb MF, 1% noise", synthetic_run(driven_meanfield_params(sc), ts, sigma=0.01, seed=3,
+                                                                   closure="coulomb", name="synthetic"), sc))
+        for name in ("paper-fig2-rtm0.4", "paper-fig3-mu0.1"):
+            s = load_scene(name).replace(**{"protocol.duration": 20.0, "protocol.seed": 42})
+            runs.append((f"DSMC N=11025 {name}", _rundata(name, dsmc.run(s), s), s))
+    soft_machine = machine()
     s = load_scene("paper-fig2-rtm0.4").replace(**{"particles.N": 256, "protocol.duration": 20.0, "protocol.seed": 42})
     t0 = time.perf_counter()
     soft = simulate.run(s)
-    print(f"soft sphere run: {time.perf_counter() - t0:.0f} s")
-    runs.append(("soft sphere N=256 paper-fig2-rtm0.4", _rundata("soft", soft, s), s))
+    soft_wall = time.perf_counter() - t0
+    print(f"soft sphere run: {soft_wall:.0f} s")
+    runs.append((SOFT_LABEL, _rundata("soft", soft, s), s))
 
-    rows = []
+    rows = [r for r in old["rows"] if r["data"] != SOFT_LABEL] if soft_only else []
     for label, data, scene in runs:
         truth = (scene.collision.max_tangential_restitution, scene.collision.friction)
         for closure in ("paper", "coulomb"):
@@ -71,7 +84,11 @@ def main():
                 "wall_s": time.perf_counter() - t0,
             })
             print(rows[-1])
-    write_json_atomic(HERE / "results" / "fit.json", {"rows": rows})
+    meta = {"soft_tangential_model": s.collision.tangential_model, "soft_run_wall_s": soft_wall,
+            "soft_machine": soft_machine, "soft_machine_after": machine()}
+    if soft_only:
+        meta["non_soft_rows"] = "kept from the previous fit.json (not re-run)"
+    write_json_atomic(HERE / "results" / "fit.json", {"rows": rows, **meta})
     lines = ["| data | closure | r_t^m fit | mu fit | truth (r_t^m, mu) | r_t eff | chi2/dof | identifiable | verdict |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -82,4 +99,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    main(soft_only="--soft-only" in sys.argv[1:])
