@@ -14,6 +14,7 @@ Each run is fitted alone with free = (rtm, mu), closure paper and closure coulom
     python benchmarks/engines/fit_coulomb.py              # writes fit.md and results/fit.json
     python benchmarks/engines/fit_coulomb.py --soft-only  # rerun only the soft-sphere run and its
                                                           # two fits; other rows kept from fit.json
+    python benchmarks/engines/fit_coulomb.py --table      # fit.md from results/fit.json only
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ def main(soft_only: bool = False):
     import roughgas  # noqa: F401
     from roughgas import dsmc, simulate
     from roughgas.fit import fit, synthetic_run
-    from roughgas.io import write_json_atomic, write_text_atomic
+    from roughgas.io import write_json_atomic
     from roughgas.output import driven_meanfield_params
     from roughgas.scenes import load_scene
 
@@ -89,6 +90,15 @@ def main(soft_only: bool = False):
     if soft_only:
         meta["non_soft_rows"] = "kept from the previous fit.json (not re-run)"
     write_json_atomic(HERE / "results" / "fit.json", {"rows": rows, **meta})
+    write_table()
+
+
+def write_table():
+    """fit.md from results/fit.json (JSON stores inf as the string "inf": read back as float)."""
+    from roughgas.io import write_text_atomic
+
+    rows = [{k: float(v) if v in ("inf", "-inf", "nan") else v for k, v in r.items()}
+            for r in json.loads((HERE / "results" / "fit.json").read_text())["rows"]]
     lines = ["| data | closure | r_t^m fit | mu fit | truth (r_t^m, mu) | r_t eff | chi2/dof | identifiable | verdict |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -99,4 +109,7 @@ def main(soft_only: bool = False):
 
 
 if __name__ == "__main__":
-    main(soft_only="--soft-only" in sys.argv[1:])
+    if "--table" in sys.argv[1:]:  # fit.md from results/fit.json only
+        write_table()
+    else:
+        main(soft_only="--soft-only" in sys.argv[1:])
