@@ -14,6 +14,8 @@
 # (the compiled chunks only), window_fallbacks, the collision count at the end (equal counts:
 # the same trajectory) and the 1-minute load average before the run.
 set -euo pipefail
+# every run compiles afresh, as in versions before the CLI's compilation cache (roughgas._cache)
+export ROUGHGAS_COMPILATION_CACHE=off
 [ $# -ge 2 ] || { echo "usage: $0 A B [SCENE]" >&2; exit 2; }
 root=$(git rev-parse --show-toplevel)
 py=${PYTHON:-$root/.venv/bin/python}
@@ -40,13 +42,13 @@ labels=("$1" "$2")
 for round in $(seq 1 "${ROUNDS:-3}"); do
   for k in 0 1; do
     tree=${trees[$k]}
-    help=$(cd "$tree" && PYTHONPATH=src "$cli" simulate --help 2>/dev/null || true)
+    help=$(cd "$tree" && PYTHONPATH=src "$cli" simulate --help 2>&1 || true)
     extra=(--duration "${DURATION:-4}")
     [[ $help == *--tangential-model* ]] && extra+=(--tangential-model "${MODEL:-cundall_strack}")
     [[ -n ${STEPPING:-} && $help == *--stepping* ]] && extra+=(--stepping "$STEPPING")
     out=$tmp/run_${round}_$k
-    load=$(cut -d' ' -f1 /proc/loadavg)
-    (cd "$tree" && PYTHONPATH=src "$cli" simulate "$scene" --no-progress --out "$out" "${extra[@]}" > /dev/null 2>&1)
+    load=$("$py" -c 'import os; print(os.getloadavg()[0])')
+    (cd "$tree" && PYTHONPATH=src "$cli" simulate "$scene" --no-progress --out "$out" "${extra[@]}" > "$out.log" 2>&1)
     "$py" - "$out" "$round" "${labels[$k]}" "$(git -C "$tree" rev-parse --short HEAD)" "$load" <<'PY'
 import csv, json, sys
 m = json.load(open(sys.argv[1] + "/meta.json"))

@@ -6,6 +6,8 @@
 #
 #   bash benchmarks/simulator/regression_vs_7393bea.sh   (from the repository root; ~4 min idle)
 set -euo pipefail
+# every run compiles afresh, as in versions before the CLI's compilation cache (roughgas._cache)
+export ROUGHGAS_COMPILATION_CACHE=off
 root=$(git rev-parse --show-toplevel)
 py=${PYTHON:-$root/.venv/bin/python}
 cli=${ROUGHGAS:-$root/.venv/bin/roughgas}  # PYTHONPATH=src below picks each tree's code
@@ -20,7 +22,7 @@ for round in 1 2; do
     [ "$name" = current ] && extra=(--tangential-model cundall_strack)
     out=$tmp/run_${round}_$name
     (cd "$tree" && PYTHONPATH=src "$cli" simulate paper-fig3-mu0.5 --duration 4 --no-progress \
-        --out "$out" "${extra[@]}" > /dev/null 2>&1)
+        --out "$out" "${extra[@]}" > "$out.log" 2>&1)
     "$py" - "$out" "$round" "$name" <<'PY'
 import json, sys
 m = json.load(open(sys.argv[1] + "/meta.json"))

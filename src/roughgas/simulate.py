@@ -204,33 +204,28 @@ def prepare(scenes) -> Plan:
 
 
 def contact_laws(scenes, plan: Plan):
-    """(one ContactLaw per scene, the equilibration law): the soft contact mapped onto each
-    scene's (r_n, r_t^m, mu) at the plan's contact time, and the elastic smooth law (r_n = 1,
-    r_t^m = -1, mu = inf) of the equilibration."""
+    """(one ContactLaw per scene, one equilibration law per scene): the soft contact mapped onto
+    each scene's (r_n, r_t^m, mu) at the plan's contact time, and the elastic smooth law (r_n = 1,
+    r_t^m = -1, mu = inf) of the equilibration, in the scene's tangential model: neither model
+    exerts a tangential force there (k_t = 0; J_t* = 0 at r_t^m = -1), and sharing the run's
+    static structure (``compiled_model``) lets the equilibration run through the run's compiled
+    chunk (``roughgas.engines._soft``)."""
     p = scenes[0].particles
-    laws = [
-        ContactLaw.from_restitution(
-            s.collision.normal_restitution, s.collision.max_tangential_restitution, s.collision.friction,
-            plan.contact_time, p.mass, p.inertia_factor, s.collision.tangential_model,
-        )
-        for s in scenes
-    ]
-    # both tangential laws exert no force here (k_t = 0; lambda = 0 at r_t^m = -1)
-    law_eq = ContactLaw.from_restitution(1.0, -1.0, math.inf, plan.contact_time, p.mass, p.inertia_factor)
-    return laws, law_eq
+
+    def law(s, r_n, r_tm, mu):
+        return ContactLaw.from_restitution(r_n, r_tm, mu, plan.contact_time, p.mass, p.inertia_factor,
+                                           s.collision.tangential_model)
+
+    laws = [law(s, s.collision.normal_restitution, s.collision.max_tangential_restitution, s.collision.friction)
+            for s in scenes]
+    return laws, [law(s, 1.0, -1.0, math.inf) for s in scenes]
 
 
 def batch_params(scenes, plan: Plan):
     """(params of the equilibration, params of the driven run, the scenes' contact laws): the
     traced ``integrator.Params`` of a batch (leading axis), from ``contact_laws``."""
-    laws, _ = contact_laws(scenes, plan)
+    laws, eq_laws = contact_laws(scenes, plan)
     kdt = plan.kick_interval * plan.dt
-    # contact_laws' elastic smooth law in each scene's tangential model (neither exerts a
-    # tangential force there): the equilibration's params then have the run's static structure
-    # (compiled_model) and run through the same compiled chunk (roughgas.engines._soft)
-    p = scenes[0].particles
-    eq_laws = [ContactLaw.from_restitution(1.0, -1.0, math.inf, plan.contact_time, p.mass, p.inertia_factor,
-                                           s.collision.tangential_model) for s in scenes]
     params_eq = stack([ig.Params(law, 0.0, plan.dt, kdt) for law in eq_laws])
     params_run = stack([ig.Params(law, s.driving.xi0, plan.dt, kdt) for law, s in zip(laws, scenes)])
     return params_eq, params_run, laws

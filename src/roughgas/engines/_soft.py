@@ -108,8 +108,8 @@ def _helper(name: str, cfg: ig.Config):
     return _HELPERS[key]
 
 
-def _compiled(kind: str, cfg: ig.Config, example_args, *extra):
-    """AOT-compiled chunk function, cached per (kind, cfg, structure, shapes); returns (fn, compile_s).
+def _compiled(cfg: ig.Config, example_args, *extra):
+    """AOT-compiled chunk function, cached per (cfg, structure, shapes); returns (fn, compile_s).
 
     The structure holds the static fields of the arguments: the contact law's
     ``compiled_model`` (a batch of one tangential law compiles only that law). Equilibration
@@ -117,7 +117,7 @@ def _compiled(kind: str, cfg: ig.Config, example_args, *extra):
     """
     leaves, structure = jax.tree_util.tree_flatten(example_args)
     shapes = tuple((x.shape, str(x.dtype)) for x in leaves)
-    key = (kind, cfg, extra, structure, shapes)
+    key = (cfg, extra, structure, shapes)
     if key in _COMPILED:
         return _COMPILED[key], 0.0
     t0 = time.perf_counter()
@@ -283,8 +283,8 @@ class SoftSphere(Engine):
         st, obs = self._chunk(plan, st, "advance", n_samples)
         return st, {k: np.asarray(v) for k, v in obs.items()}
 
-    def _call(self, st: _SoftState, kind, z, args, extra=()):
-        fn, c = _compiled(kind, st.cfg, (z, *args), *extra)
+    def _call(self, st: _SoftState, z, args, extra=()):
+        fn, c = _compiled(st.cfg, (z, *args), *extra)
         st.compile_s += c
         t0 = time.perf_counter()
         out = fn(z, *args)
@@ -309,7 +309,7 @@ class SoftSphere(Engine):
                 steps = n * num.steps_per_sample
             args = (params, plan.keys, jnp.asarray(n_samples, jnp.int32), jnp.asarray(cycles, jnp.int32),
                     jnp.asarray(k, jnp.int64), jnp.asarray(tail, jnp.int32))
-            (new, obs), wall = self._call(st, "advance", clean, args, (num.samples_per_chunk,))
+            (new, obs), wall = self._call(st, clean, args, (num.samples_per_chunk,))
             if kind == "equilibrate":
                 obs = None
             if bool(jnp.any(new.overflow)):
