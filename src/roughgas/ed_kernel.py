@@ -3,21 +3,29 @@ r"""Event-driven hard discs: the compiled event loop (numba) behind ``roughgas.e
 N hard discs (diameter sigma, mass m, I = q m (sigma/2)^2) in a periodic square box of side L
 move in straight lines between instantaneous collisions; spins change only in collisions.
 
+Neighbour lists with skins (Donev, Torquato & Stillinger, J. Comput. Phys. 202, 737 (2005),
+with discs for their bounding boxes): each disc i has an anchor a_i, a point it stays within
+the skin radius s of, and a list of the discs whose anchors lie within rl = sigma + 2 s of a_i
+(symmetric). Discs not in each other's lists are > sigma apart while both stay in their skins,
+so a disc's collisions are predicted only against its list (~5 discs at phi = 0.34); when it
+reaches the rim of its skin it takes its present position as anchor and its lists are found
+again from a grid of anchors (cells of side >= rl, searched 3 x 3).
+
 Events. Each disc i has exactly one pending event, the earliest of
-  * a collision with a disc j of the 3 x 3 cells around it, at the smallest root of
+  * a collision with a disc j of its list, at the smallest root of
     |r + v t| = sigma (r = r_i - r_j minimum image, v = v_i - v_j, b = r . v < 0):
         t = (r^2 - sigma^2) / (-b + sqrt(b^2 - v^2 (r^2 - sigma^2)))
     (the conjugate of (-b - sqrt(.)) / v^2: no cancellation for grazing or near pairs; an
     overlapping, approaching pair (r^2 < sigma^2 from round-off) gets t = 0: it collides now);
-  * the crossing of a wall of its cell (cells of side l = L / M >= sigma, ``cell_size``: sigma at
-    phi = 0.34, 0.65 mean spacings in dilute gases; so a disc can only meet discs of its 3 x 3
-    neighbourhood before one of them changes cell).
+  * the rim of its skin, |r_i - a_i| = s (``skin_radius``: SKIN mean spacings, 0.61 sigma at
+    phi = 0.34), where it is re-anchored (a list rebuild).
 The pending events sit in an indexed 4-ary min-heap over the discs, keys stored in the heap
 (O(log N) per update).
 Positions are lazy: disc i stores r_i at its own time t_i; r_i(t) = r_i + v_i (t - t_i).
 Every collision and kick bumps the disc's event counter; a predicted collision records the
 partner's counter and is discarded as stale (and its disc re-predicted) when that changed.
-A collision re-predicts its two discs; a cell crossing one.
+A collision re-predicts its two discs; a list rebuild one (its velocity is unchanged, so the
+others' predictions with it stay valid).
 
 Collision rule: ``roughgas.collision.collide`` operation by operation (unit normal from i to
 j at contact), with the TC model of Luding & McNamara (Granular Matter 1, 113 (1998)) against
@@ -40,7 +48,7 @@ calendar is predicted again.
 
 A call starts from positions at one common time (t = 0 of the call), sorts the discs by cell
 (memory locality; kicks and the log use the discs' labels, so the order changes no trajectory),
-rebuilds cells, counters and the calendar from them, and ends with every disc moved to the last
+anchors every disc at its position and rebuilds lists, counters and the calendar from them, and ends with every disc moved to the last
 target time; so a run cut into calls (checkpoint / resume) executes the same operations as one cut the same way.
 
 Random numbers: the SplitMix64 stream of ``roughgas._rng`` (word k = mix(base + k golden));
@@ -65,21 +73,19 @@ __all__ = ["advance", "observe", "min_distance", "compiled_signatures", "COUNT_N
 #: overlap / sigma beyond which a collision counts as an overlap correction
 OVERLAP_TOL = 1e-9
 
-#: cell side in mean spacings n^(-1/2) (at least sigma): the cost of cell crossings (rate ~ 1 / side)
-#: against the pairs a prediction tests (~ 9 n side^2); at phi = 0.34 the smallest cells (sigma,
-#: ~3.9 discs in a 3 x 3 neighbourhood instead of ~9.3) are the fastest (benchmarks/ed/README.md)
+#: cell side in mean spacings n^(-1/2) (at least sigma) of the sort that orders the discs in memory
 CELL_SIDE = 0.65
 
 #: names of the int64 counters the kernel accumulates (``counts`` array)
-COUNT_NAMES = ("collisions", "cell_crossings", "kicks", "stale_events", "guarded_collisions",
+COUNT_NAMES = ("collisions", "list_rebuilds", "kicks", "stale_events", "guarded_collisions",
                "overlap_corrections", "predictions", "full_rebuilds")
-_C_COLL, _C_CROSS, _C_KICK, _C_STALE, _C_GUARD, _C_CORR, _C_PRED, _C_REBUILD = range(8)
+_C_COLL, _C_LIST, _C_KICK, _C_STALE, _C_GUARD, _C_CORR, _C_PRED, _C_REBUILD = range(8)
 
 #: rows of the optional profile (``advance(profile=...)``, int64 (len, 2): cycles, events): the
 #: time of each event type from its pop to its last heap update (predictions included), the
 #: heap updates alone (a part of the four before), and the samples at the targets
-PROFILE_NAMES = ("collisions", "kicks", "cell_crossings", "stale_events", "heap_updates", "samples")
-_P_COLL, _P_KICK, _P_CROSS, _P_STALE, _P_HEAP, _P_SAMPLE = range(6)
+PROFILE_NAMES = ("collisions", "kicks", "list_rebuilds", "stale_events", "heap_updates", "samples")
+_P_COLL, _P_KICK, _P_LIST, _P_STALE, _P_HEAP, _P_SAMPLE = range(6)
 
 #: columns of the optional collision log: i, j, n_x, n_y, v_i (2), v_j (2), w_i, w_j before,
 #: v_i (2), v_j (2), w_i, w_j after, r_n used
@@ -221,24 +227,38 @@ def _nearest_image(d, box, half):
 
 
 @njit(inline="always")
-def _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner):
-    """The earliest collision of disc i (at time t) with the discs of cell (gx, gy) (wrapped)
-    if earlier than ``best`` (time from t): returns (best, partner)."""
-    if gx < 0:
-        gx += M
-    elif gx >= M:
-        gx -= M
-    if gy < 0:
-        gy += M
-    elif gy >= M:
-        gy -= M
+def _skin_exit(i, pos, vel, anc, s2):
+    """Time until disc i (at its own time) reaches the rim |r_i - a_i| = s of its skin (s2 = s^2):
+    the positive root of |d + v t|^2 = s^2, d = r_i - a_i, in the form without cancellation."""
+    dx = pos[i, 0] - anc[i, 0]
+    dy = pos[i, 1] - anc[i, 1]
+    vx = vel[i, 0]
+    vy = vel[i, 1]
+    c = max(s2 - (dx * dx + dy * dy), 0.0)
+    b = dx * vx + dy * vy
+    v2 = vx * vx + vy * vy
+    q = math.sqrt(b * b + v2 * c)
+    den = b + q
+    t1 = c / den
+    t1 = t1 if den > 0.0 else 0.0
+    t2 = (q - b) / v2
+    te = t1 if b >= 0.0 else t2
+    return te if v2 > 0.0 else math.inf
+
+
+@njit(inline="always")
+def _predict(i, t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box, sig2, s2):
+    """Next event of disc i (moved to t): ev_time[i], ev_kind[i] (0 collision with col_partner[i],
+    1 the rim of its skin). Only the discs of i's neighbour list can touch i before it leaves its skin."""
     half = 0.5 * box
     xi = pos[i, 0]
     yi = pos[i, 1]
     vxi = vel[i, 0]
     vyi = vel[i, 1]
-    j = head[gx * M + gy]
-    while j >= 0:
+    best = math.inf
+    partner = -1
+    for k in range(nn[i]):
+        j = nl[i, k]
         dtj = t - tl[j]
         dx = xi - (pos[j, 0] + vel[j, 0] * dtj)
         dy = yi - (pos[j, 1] + vel[j, 1] * dtj)
@@ -253,90 +273,118 @@ def _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner):
         # branch-free: the root is computed for every pair and kept only where it exists
         # (approaching, b < 0, and touching, disc >= 0) and beats the best so far
         tc = max(r2s / (math.sqrt(max(disc, 0.0)) - b), 0.0)
-        take = (b < 0.0) & (disc >= 0.0) & (tc < best) & (j != i)
+        take = (b < 0.0) & (disc >= 0.0) & (tc < best)
         best = tc if take else best
         partner = j if take else partner
-        j = nxt[j]
-    return best, partner
-
-
-@njit(inline="always")
-def _walls(i, pos, vel, cx, cy, ell):
-    """Time until disc i (at its own time) reaches a wall of its cell, and which: 1 +x, 2 -x, 3 +y, 4 -y.
-
-    By selects: the velocity's signs are coin tosses that a branch predictor loses (with the
-    selects of ``_predict``, 1.09x faster, the same trajectory: benchmarks/ed/variants.json)."""
-    vx = vel[i, 0]
-    vy = vel[i, 1]
-    wx = (cx[i] + 1) * ell if vx > 0.0 else cx[i] * ell
-    tx = (wx - pos[i, 0]) / vx
-    tx = tx if vx != 0.0 else math.inf
-    kx = 1 if vx > 0.0 else 2
-    kx = kx if vx != 0.0 else 0
-    wy = (cy[i] + 1) * ell if vy > 0.0 else cy[i] * ell
-    ty = (wy - pos[i, 1]) / vy
-    ty = ty if vy != 0.0 else math.inf
-    ky = 3 if vy > 0.0 else 4
-    take = ty < tx
-    best = ty if take else tx
-    kind = ky if take else kx
-    return max(best, 0.0), kind
-
-
-@njit(inline="always")
-def _predict(i, t, full, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount,
-             ev_time, ev_kind, M, ell, box, sig2):
-    """Next event of disc i (moved to t): ev_time[i], ev_kind[i] (0 collision, 1-4 a cell wall).
-
-    ``full``: search the 3 x 3 cells for the earliest collision (col_* [i]); otherwise i just
-    entered its cell through wall ``full`` = -kind and only the 3 cells that entered its
-    neighbourhood are searched, the collision already found among the 6 others being kept
-    (it is checked for staleness when it comes due).
-    """
-    if full > 0:
-        best = math.inf
-        partner = -1
-        for ox in range(-1, 2):
-            for oy in range(-1, 2):
-                best, partner = _scan(i, t, cx[i] + ox, cy[i] + oy, pos, vel, tl, head, nxt, M, box, sig2, best, partner)
-        # by selects (count[-1] is read and dropped when no partner was found)
-        pc = count[partner]
-        col_pcount[i] = pc if partner >= 0 else col_pcount[i]
-    else:
-        best = col_time[i] - t
-        best0 = best
-        partner = col_partner[i]
-        kind = -full
-        for o in range(-1, 2):
-            if kind == 1:
-                gx = cx[i] + 1
-                gy = cy[i] + o
-            elif kind == 2:
-                gx = cx[i] - 1
-                gy = cy[i] + o
-            elif kind == 3:
-                gx = cx[i] + o
-                gy = cy[i] + 1
-            else:
-                gx = cx[i] + o
-                gy = cy[i] - 1
-            best, partner = _scan(i, t, gx, gy, pos, vel, tl, head, nxt, M, box, sig2, best, partner)
-        # a new partner (else the kept one keeps the counter it was predicted with), by selects
-        pc = count[partner]
-        col_pcount[i] = pc if best < best0 else col_pcount[i]
+    col_pcount[i] = count[partner]  # count[-1] when none: read and never used
     col_partner[i] = partner
-    col_time[i] = t + best
-    tw, kind = _walls(i, pos, vel, cx, cy, ell)
+    tw = _skin_exit(i, pos, vel, anc, s2)
     coll = (partner >= 0) & (best <= tw)
     ev_time[i] = t + (best if coll else tw)
-    ev_kind[i] = 0 if coll else kind
+    ev_kind[i] = 0 if coll else 1
 
 
 @njit(**_JIT)
-def _predict_all(t, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2):
+def _predict_all(t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box, sig2, s2):
     """Every disc's next event (all at time t)."""
     for p in range(pos.shape[0]):
-        _predict(p, t, 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+        _predict(p, t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box, sig2, s2)
+
+
+@njit(inline="always")
+def _anchor_cell(x, y, Ma, aell):
+    gx = min(max(int(math.floor(x / aell)), 0), Ma - 1)
+    gy = min(max(int(math.floor(y / aell)), 0), Ma - 1)
+    return gx, gy
+
+
+@njit(inline="always")
+def _list_neighbours(i, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, both):
+    """Append to i's list every other disc whose anchor lies within rl of i's (and, ``both``, i
+    to theirs); returns False where a list would exceed its room (nl has room + 1 columns, the
+    last a spill slot: the caller then rebuilds every list with more room).
+
+    By stores that are always made and kept by advancing the count (the slots past a count are
+    free): the distance test is a coin toss that a branch would lose."""
+    half = 0.5 * box
+    x = anc[i, 0]
+    y = anc[i, 1]
+    cgx, cgy = _anchor_cell(x, y, Ma, aell)
+    r = 1 if Ma >= 3 else 0
+    room = nl.shape[1] - 1
+    n = nn[i]
+    fits = True
+    for ox in range(-r, r + 1):
+        gx = cgx + ox
+        gx = gx + Ma if gx < 0 else (gx - Ma if gx >= Ma else gx)
+        for oy in range(-r, r + 1):
+            gy = cgy + oy
+            gy = gy + Ma if gy < 0 else (gy - Ma if gy >= Ma else gy)
+            j = ahead[gx * Ma + gy]
+            while j >= 0:
+                dx = _nearest_image(x - anc[j, 0], box, half)
+                dy = _nearest_image(y - anc[j, 1], box, half)
+                take = (dx * dx + dy * dy < rl2) & (j != i)
+                nl[i, min(n, room)] = j
+                n += 1 if take else 0
+                if both and j != i:
+                    mj = nn[j]
+                    nl[j, min(mj, room)] = i
+                    mj += 1 if take else 0
+                    nn[j] = mj
+                    fits &= mj <= room
+                j = anxt[j]
+    nn[i] = n
+    return fits & (n <= room)
+
+
+@njit(inline="always")
+def _rebuild(i, pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+    """Disc i (moved to the rim of its skin) takes its present position, brought into the box, as
+    its anchor; it leaves its old neighbours' lists and joins its new neighbours'. Returns False
+    where a list overflowed (``_list_neighbours``)."""
+    x = pos[i, 0]
+    y = pos[i, 1]
+    x = x - box if x >= box else (x + box if x < 0.0 else x)
+    y = y - box if y >= box else (y + box if y < 0.0 else y)
+    pos[i, 0] = x
+    pos[i, 1] = y
+    for k in range(nn[i]):
+        # i leaves j's list: the last entry takes its slot (by selects over the list)
+        j = nl[i, k]
+        last = nn[j] - 1
+        lj = nl[j, last]
+        for u in range(last):
+            nl[j, u] = lj if nl[j, u] == i else nl[j, u]
+        nn[j] = last
+    nn[i] = 0
+    anc[i, 0] = x
+    anc[i, 1] = y
+    gx, gy = _anchor_cell(x, y, Ma, aell)
+    c = gx * Ma + gy
+    if c != acell[i]:
+        _cell_remove(ahead, anxt, aprv, acell[i], i)
+        _cell_insert(ahead, anxt, aprv, c, i)
+        acell[i] = c
+    return _list_neighbours(i, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, True)
+
+
+@njit(**_JIT)
+def _build_lists(pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+    """Every disc anchored at its position (all at one time, in the box), the anchor grid and the
+    lists built; returns False where a list would exceed its room."""
+    ahead[:] = -1
+    fits = True
+    for p in range(pos.shape[0]):
+        anc[p, 0] = pos[p, 0]
+        anc[p, 1] = pos[p, 1]
+        gx, gy = _anchor_cell(pos[p, 0], pos[p, 1], Ma, aell)
+        acell[p] = gx * Ma + gy
+        _cell_insert(ahead, anxt, aprv, acell[p], p)
+    for p in range(pos.shape[0]):
+        nn[p] = 0
+        fits &= _list_neighbours(p, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, False)
+    return fits
 
 
 @njit(inline="always")
@@ -345,6 +393,25 @@ def _move(i, t, pos, vel, tl):
     pos[i, 0] += vel[i, 0] * dt
     pos[i, 1] += vel[i, 1] * dt
     tl[i] = t
+
+
+@njit(**_JIT)
+def _relist_all(t, pos, vel, tl, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+    """Every disc moved to t and into the box and anchored there, the lists built, their room
+    doubled until they fit; returns the lists (nl itself where it had room)."""
+    N = pos.shape[0]
+    for p in range(N):
+        _move(p, t, pos, vel, tl)
+        for d in range(2):
+            x = pos[p, d] - box * math.floor(pos[p, d] / box)
+            if x >= box:
+                x -= box
+            pos[p, d] = x
+    room = nl.shape[1] - 1
+    while not _build_lists(pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+        room *= 2
+        nl = np.empty((N, room + 1), np.int32)
+    return nl
 
 
 # ------------------------------------------------------------------------------ the rule
@@ -492,26 +559,31 @@ def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, cell_of, out_tr, o
 
 
 @njit(**_JIT)
-def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, M, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
+def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
              base, counter, next_kick, lc, counts, stats, out_tr, out_rot, out_loc, out_coll, log, prof,
              zk, zw, zf, zr):
     """Advance one system through the target times ``targets`` (increasing, from t = 0 of the call).
 
     In place: pos (N, 2) in [0, L) at t = 0 -> at targets[-1]; vel, w; age (N,) time since each
-    disc's last collision (TC model; updated). M: cells per side (side L / M >= sigma). counts
+    disc's last collision (TC model; updated). skin: the skin radius s [length]; cap: a neighbour
+    list's first room (``LIST_ROOM``). counts
     (int64, COUNT_NAMES) and stats[0] (largest overlap / sigma) accumulate; prof (int64 (len(PROFILE_NAMES), 2), or (0, 2): off) accumulates
     cycles and events per event type. Returns (counter, time from targets[-1] to the next kick).
     """
     N = pos_io.shape[0]
-    ell = box / M
     sig2 = sigma * sigma
+    s2 = skin * skin
+    # lists of the anchors within rl; the margin covers the round-off of a disc's distance from
+    # its anchor at its skin's rim (~1e-16 sigma), so that pairs outside stay > sigma apart
+    rl = sigma + 2.0 * skin + 1e-9 * sigma
+    rl2 = rl * rl
+    Ma = max(int(math.floor(box / rl)), 1)
+    Ma = Ma if Ma >= 3 else 1
+    aell = box / Ma
     a = 0.5 * sigma
     inertia = q * m * a * a
-    half = 0.5 * box
-    # calendar state, rebuilt from the positions. Each disc's x, y, v_x, v_y and own time sit in
-    # one 40-byte row (a prediction reads them for ~4 neighbours. Measured: one 64-byte record per
-    # disc holding also its predicted collision and cell, one cache line instead of ~8 for the
-    # disc itself, ran no faster at N = 11025)
+    # each disc's x, y, v_x, v_y and own time in one 40-byte row (a prediction reads them for
+    # each disc of a list)
     rows = np.empty((N, 5))
     for p in range(N):
         rows[p, 0] = pos_io[p, 0]
@@ -525,15 +597,17 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, M, m, q, r_n, rtm
     tlast = np.empty(N)
     for p in range(N):
         tlast[p] = -age[p]
-    cx = np.empty(N, np.int32)
-    cy = np.empty(N, np.int32)
-    head = np.full(M * M, -1, np.int32)
-    nxt = np.empty(N, np.int32)
-    prv = np.empty(N, np.int32)
+    anc = np.empty((N, 2))
+    acell = np.empty(N, np.int32)
+    ahead = np.full(Ma * Ma, -1, np.int32)
+    anxt = np.empty(N, np.int32)
+    aprv = np.empty(N, np.int32)
+    nn = np.zeros(N, np.int32)
+    nl = _relist_all(0.0, pos, vel, tl, anc, acell, np.empty((N, cap + 1), np.int32), nn, ahead, anxt, aprv, Ma,
+                     aell, box, rl2)
     count = np.zeros(N, np.int32)
     ev_time = np.empty(N)
     ev_kind = np.empty(N, np.int8)
-    col_time = np.empty(N)
     col_partner = np.full(N, -1, np.int32)
     col_pcount = np.zeros(N, np.int32)
     heap = np.empty(N, np.int32)
@@ -543,13 +617,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, M, m, q, r_n, rtm
     us = np.empty((lc * lc, 2))
     cell_of = np.empty(N, np.int32)
     zbuf = np.empty((N, 2))
-    for p in range(N):
-        gx = min(max(int(math.floor(pos[p, 0] / ell)), 0), M - 1)
-        gy = min(max(int(math.floor(pos[p, 1] / ell)), 0), M - 1)
-        cx[p] = gx
-        cy[p] = gy
-        _cell_insert(head, nxt, prv, gx * M + gy, p)
-    _predict_all(0.0, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+    _predict_all(0.0, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box, sig2, s2)
     counts[_C_PRED] += N
     _heapify(heap, hkey, hpos, ev_time)
     kicks_on = xi0 > 0.0 and (kick_rate > 0.0 or kick_mode == 1)
@@ -571,7 +639,6 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, M, m, q, r_n, rtm
             te = hkey[0]
             p1 = -1
             p2 = -1
-            f1 = 1
             if next_kick <= te and next_kick < t_target:
                 t = next_kick
                 if kick_mode == 0:
@@ -618,7 +685,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, M, m, q, r_n, rtm
                         vel[p, 0] += amp * (zbuf[p, 0] - mx)
                         vel[p, 1] += amp * (zbuf[p, 1] - my)
                         count[p] += 1
-                    _predict_all(t, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    _predict_all(t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box, sig2, s2)
                     _heapify(heap, hkey, hpos, ev_time)
                     counts[_C_PRED] += N
                     counts[_C_REBUILD] += 1
@@ -645,32 +712,24 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, M, m, q, r_n, rtm
                     ptype = _P_COLL
             else:
                 t = te
-                kind = ev_kind[i]
                 _move(i, t, pos, vel, tl)
-                c_old = cx[i] * M + cy[i]
-                # the new cell and the periodic wrap by selects (which wall is a coin toss; 1.06x,
-                # the same trajectory: benchmarks/ed/variants_crossing.json)
-                gx = cx[i] + (1 if kind == 1 else 0) - (1 if kind == 2 else 0)
-                gy = cy[i] + (1 if kind == 3 else 0) - (1 if kind == 4 else 0)
-                hx = gx == M
-                lx = gx < 0
-                hy = gy == M
-                ly = gy < 0
-                cx[i] = 0 if hx else (M - 1 if lx else gx)
-                cy[i] = 0 if hy else (M - 1 if ly else gy)
-                pos[i, 0] -= box if hx else (-box if lx else 0.0)
-                pos[i, 1] -= box if hy else (-box if ly else 0.0)
-                _cell_remove(head, nxt, prv, c_old, i)
-                _cell_insert(head, nxt, prv, cx[i] * M + cy[i], i)
-                counts[_C_CROSS] += 1
-                p1 = i
-                f1 = -kind
-                ptype = _P_CROSS
-            # the discs whose trajectories (or cells) changed predict their next events
+                counts[_C_LIST] += 1
+                ptype = _P_LIST
+                if _rebuild(i, pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+                    p1 = i
+                else:
+                    # a list would overflow (never seen at the default room): every list anew
+                    nl = _relist_all(t, pos, vel, tl, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2)
+                    _predict_all(t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box,
+                                 sig2, s2)
+                    _heapify(heap, hkey, hpos, ev_time)
+                    counts[_C_PRED] += N
+                    counts[_C_REBUILD] += 1
+            # the discs whose trajectories (or lists) changed predict their next events
             for r in range(2):
                 d = p1 if r == 0 else p2
                 if d >= 0:
-                    _predict(d, t, f1 if r == 0 else 1, pos, vel, tl, cx, cy, head, nxt, count, col_time, col_partner, col_pcount, ev_time, ev_kind, M, ell, box, sig2)
+                    _predict(d, t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box, sig2, s2)
                     if on:
                         c1 = _cycles()
                     _heap_update(heap, hkey, hpos, ev_time, d)
@@ -703,6 +762,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, M, m, q, r_n, rtm
         vel_io[p, 0] = vel[p, 0]
         vel_io[p, 1] = vel[p, 1]
     return counter, next_kick - t
+
 
 
 @njit(**_JIT)
@@ -759,10 +819,27 @@ def min_distance(pos, box):
     return best
 
 
+#: skin radius in mean spacings n^(-1/2): the cost of list rebuilds (a disc re-anchors about once
+#: per collision at phi = 0.34) against the discs a prediction tests (~ n pi (sigma + 2 s)^2);
+#: 0.4 (0.61 sigma at phi = 0.34) is the fastest of 0.15-0.9 sigma measured (benchmarks/ed/README.md)
+SKIN = 0.4
+
+#: first room of a neighbour list (discs); a list that would overflow makes every list rebuilt
+#: with twice the room (counted as a full rebuild). At phi = 0.34 lists hold ~5 discs, at most ~15
+LIST_ROOM = 24
+
+
+def skin_radius(N: int, box: float, sigma: float) -> float:
+    """Skin radius s [length]: SKIN mean spacings, at most (L/2 - sigma)/4 so that a listed pair's
+    separation (< sigma + 4 s while both stay in their skins) has one nearest image."""
+    s = SKIN * box / math.sqrt(N)
+    return min(s, 0.999 * (0.5 * box - sigma) / 4.0)
+
+
 def cell_size(N: int, box: float, sigma: float) -> float:
-    """Side of the kernel's cells [length]: max(sigma, CELL_SIDE / sqrt(n)), n = N / L^2, then L / floor(L / side)."""
+    """Side of the cells the discs are sorted by for memory locality [length]: max(sigma, CELL_SIDE / sqrt(n))."""
     side = max(sigma, CELL_SIDE * box / math.sqrt(N))
-    return box / int(math.floor(box / side))
+    return box / max(int(math.floor(box / side)), 1)
 
 
 def compiled_signatures() -> int:
@@ -771,7 +848,7 @@ def compiled_signatures() -> int:
 
 
 def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode=0,
-            kick_dt=0.0, base, counter, next_kick, local_cells, counts, stats, log=None, cell_side=None, profile=None):
+            kick_dt=0.0, base, counter, next_kick, local_cells, counts, stats, log=None, skin=None, profile=None):
     """Advance one system through ``targets`` [time, from 0 at the call's start] (NumPy, in place).
 
     Args: pos (N, 2) in [0, box), vel (N, 2), w (N,), age (N,) [float64, C-contiguous, updated in
@@ -781,8 +858,9 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     the random stream; next_kick: time from t = 0 to the first kick; local_cells: grid of the
     local temperature; counts (int64, ``COUNT_NAMES``) and stats (float64, [max overlap / sigma])
     accumulate; log: optional (cap, LOG_COLUMNS) array filled with the first cap collisions;
-    profile: optional int64 (len(PROFILE_NAMES), 2) array accumulating [cycles, events] per event
-    type (the kernel reads the time-stamp counter around each event only when it is given).
+    skin: the skin radius [length] (default ``skin_radius``); profile: optional int64
+    (len(PROFILE_NAMES), 2) array accumulating [cycles, events] per event type (the kernel reads
+    the time-stamp counter around each event only when it is given).
 
     Returns (samples, counter, next_kick) with samples a dict of (K,) arrays T_tr, T_rot,
     T_tr_local [energy] and collisions (cumulative ``counts[0]``) at the targets.
@@ -794,17 +872,14 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
         log = np.zeros((0, LOG_COLUMNS))
     if profile is None:
         profile = np.zeros((0, 2), np.int64)
-    cell_side = cell_size(pos.shape[0], box, sigma) if cell_side is None else cell_side
-    if int(math.floor(box / max(cell_side, sigma))) < 3:
-        raise ValueError(f"box = {box:g} holds fewer than 3 cells of side {max(cell_side, sigma):g}")
-    # The call works on the discs sorted by cell (row-major), so that the discs of neighbouring
-    # cells are neighbours in memory (the 3 x 3 cells of a prediction: three runs of rows instead of
-    # ~9 scattered cache lines). Kicks pick discs by label (inv: label -> sorted index), so the
+    s = skin_radius(N, box, sigma) if skin is None else float(skin)
+    if not 0.0 < s <= 0.999 * (0.5 * box - sigma) / 4.0:
+        raise ValueError(f"box = {box:g} too small for discs of diameter {sigma:g} (skin radius {s:g})")
+    # The call works on the discs sorted by cell (row-major), so that neighbours are mostly
+    # neighbours in memory. Kicks pick discs by label (inv: label -> sorted index), so the
     # trajectory does not depend on the order; the collision log reports labels.
-    M = int(math.floor(box / max(cell_side, sigma) + 1e-9))  # cell_size's L / M, to round-off
-    if box / M < sigma:
-        M -= 1
-    ell = box / M
+    ell = cell_size(N, box, sigma)
+    M = max(int(round(box / ell)), 1)
     g = np.clip(np.floor(pos / ell).astype(np.int64), 0, M - 1)
     order = np.argsort(g[:, 0] * M + g[:, 1], kind="stable")
     inv = np.empty(N, np.int32)
@@ -812,7 +887,7 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     ps, vs, ws, ags = (np.ascontiguousarray(x[order]) for x in (pos, vel, w, age))
     n0 = int(counts[0])
     counter, nk = _advance(ps, vs, ws, ags, inv, np.ascontiguousarray(targets, np.float64), float(box), float(sigma),
-                           M,
+                           s, LIST_ROOM,
                            float(mass), float(q), float(r_n), float(rtm), float(mu), float(tc), float(xi0),
                            float(kick_rate), int(kick_mode), float(kick_dt), np.uint64(base), np.uint64(counter),
                            float(next_kick), int(local_cells), counts, stats, out["T_tr"], out["T_rot"],
