@@ -287,10 +287,10 @@ def ed_speed(variant: str, stat: str = "median") -> float:
 
 
 def ed_split(kernel: str = "after") -> tuple:
-    """Shares of the profiled cycles (benchmarks/ed/profile.json): collisions, kicks, cell crossings, stale
+    """Shares of the profiled cycles (benchmarks/ed/profile.json): collisions, kicks, list rebuilds, stale
     events without their heap updates (2, 2, 1, 1 each), then all heap updates, then the samples."""
     p = load_json("benchmarks/ed/profile.json")["profiled_runs"][kernel]["profile"]
-    kinds = {"collisions": 2, "kicks": 2, "cell_crossings": 1, "stale_events": 1}
+    kinds = {"collisions": 2, "kicks": 2, "list_rebuilds": 1, "stale_events": 1}
     total = sum(p[k]["cycles"] for k in (*kinds, "samples"))
     per_update = p["heap_updates"]["cycles"] / p["heap_updates"]["events"]
     own = [(p[k]["cycles"] - n * per_update * p[k]["events"]) / total for k, n in kinds.items()]
@@ -411,13 +411,20 @@ NUMBERS = [
            lambda: (min(r["impulse_over_spring"] for r in load_json(f"{SIMULATOR}/peer.json")["impulse_ratio_rows"]),
                     max(r["impulse_over_spring"] for r in load_json(f"{SIMULATOR}/peer.json")["impulse_ratio_rows"])), ".3g"),
     # ED speed on the idle host (benchmarks/ed/speed.json)
+    Number("Event-driven hard discs", "(benchmarks/ed/speed.json, the current kernel, load {}):",
+           lambda: (load_json("benchmarks/ed/speed.json")["default_run"]["load1"],), ".1f"),
+    Number("Event-driven hard discs", "The issue's goal of 1e6 per second is not reached ({} us of CPU\nper collision in that "
+                                      "default run;",
+           lambda: (1e6 / load_json("benchmarks/ed/speed.json")["default_run"]["collisions_per_cpu_s"],), ".1f"),
+    Number("Event-driven hard discs", "with ed_kicks = 0.25; {}x the cell kernel in the same\nalternation",
+           lambda: (load_json("benchmarks/ed/speed.json")["speedup_over_reference"],), ".2f"),
     Number("Event-driven hard discs", "{} collisions per CPU second in the default run ({}-{} over its 4 repeats), "
                                       "{} with ed_kicks = 0.25",
            lambda: (load_json("benchmarks/ed/speed.json")["default_run"]["collisions_per_cpu_s"],
                     min(r["collisions_per_cpu_s"] for r in load_json("benchmarks/ed/speed.json")["runs"]
-                        if r["kicks_per_mft"] == 1.0 and r["cell_side_spacings"] < 0.7),
+                        if r["kicks_per_mft"] == 1.0 and abs(r["skin_spacings"] - 0.4) < 1e-9),
                     max(r["collisions_per_cpu_s"] for r in load_json("benchmarks/ed/speed.json")["runs"]
-                        if r["kicks_per_mft"] == 1.0 and r["cell_side_spacings"] < 0.7),
+                        if r["kicks_per_mft"] == 1.0 and abs(r["skin_spacings"] - 0.4) < 1e-9),
                     max(r["collisions_per_cpu_s"] for r in load_json("benchmarks/ed/speed.json")["runs"]
                         if r["kicks_per_mft"] == 0.25)), sci(2)),
     # the CLI's persistent compilation cache (benchmarks/simulator/compile_cache.json)
@@ -512,12 +519,27 @@ NUMBERS = [
                                       "0.2% lower) and {} +- {}% at phi = 0.05",
            lambda: (1 - ed_enskog(0.34)["ratio"], ed_enskog(0.34)["count_error"],
                     ed_enskog(0.05)["ratio"] - 1, ed_enskog(0.05)["count_error"]), pct(2)),
-    Number("Event-driven hard discs", "{} collisions per CPU second (median; {}-{}), {}x the kernel before its branch-free "
-                                      "wall and event selection in the same process; time split collisions {}%, kicks {}%, cell crossings {}%, "
-                                      "stale events {}%, heap {}%, samples {}%; {} with ed_kicks = 0.25",
+    Number("Event-driven hard discs", "{} collisions per CPU second (median; {}-{}), {}x the cell kernel it replaced "
+                                      "(98536a9: cells of sigma with crossing events) in the same process; time split "
+                                      "collisions {}%, kicks {}%, list rebuilds {}%, stale events {}%, heap {}%, samples {}%; {} with "
+                                      "ed_kicks = 0.25",
            lambda: (ed_speed("after"), ed_speed("after", "min"), ed_speed("after", "max"),
                     ed_speed("after") / ed_speed("before"), *ed_split(), ed_speed("after, ed_kicks 0.25")),
            (sci(2), sci(2), sci(2), ".2f", pct(0), pct(0), pct(0), pct(0), pct(0), pct(0), sci(2))),
+    Number("Event-driven hard discs", "(benchmarks/ed/profile.json, N = 11025, driven, one thread,\nthis host at load {}-{};",
+           lambda: (min(r["load1"] for v in load_json("benchmarks/ed/profile.json")["runs"].values() for r in v),
+                    max(r["load1"] for v in load_json("benchmarks/ed/profile.json")["runs"].values() for r in v)), ".1f"),
+    Number("Event-driven hard discs", "over\n2 time units at N = 11025 both kernels process the same {} collisions; final positions within\n{})",
+           lambda: (load_json("benchmarks/ed/lists_vs_cells.json")["same_trajectory"]["collisions"]["lists"]
+                    if len(set(load_json("benchmarks/ed/lists_vs_cells.json")["same_trajectory"]["collisions"].values())) == 1
+                    else float("nan"),
+                    load_json("benchmarks/ed/lists_vs_cells.json")["same_trajectory"]["max_position_difference"]),
+           ("d", ".0e")),
+    Number("Event-driven hard discs", "T_tr {} +- {}%,\nT_tr_local {} +- {}%, R {} +- {}% against the cells",
+           lambda: tuple(x for k in ("T_tr", "T_tr_local", "R")
+                         for x in (load_json("benchmarks/ed/lists_vs_cells.json")["lists_over_cells"][k]["lists_over_cells"] - 1,
+                                   load_json("benchmarks/ed/lists_vs_cells.json")["lists_over_cells"][k]["error"])),
+           tuple(f for _ in range(3) for f in (lambda x: f"{100 * x:+.2f}", pct(2)))),
     Number("Event-driven hard discs", "the noise given at each disc's own collisions would need {}x less CPU per "
                                       "collision but moves T_tr by {}% and R by {}%",
            lambda: ed_driving_events("at_collisions"), (".1f", pct(1), pct(1))),

@@ -103,6 +103,22 @@ def test_elastic_gas_conserves_energy_and_momentum_without_overlaps(rtm):
     assert d_min >= 1.0 - 1e-12
 
 
+def test_overflowing_lists_are_rebuilt_with_more_room(monkeypatch):
+    """Neighbour lists with room for 2 discs overflow at once (they hold ~5 at phi = 0.34): every
+    list is then rebuilt with doubled room (counted in full_rebuilds) and the elastic gas stays
+    exact: energy to round-off (1e-12, as above), no overlap, the minimum distance >= sigma (1 - 1e-12)."""
+    monkeypatch.setattr(K, "LIST_ROOM", 2)
+    N = 400
+    box, pos, vel, w = _gas(N, 0.34, seed=2)
+    E0 = 0.5 * np.sum(vel**2)
+    _, c, ov = _advance(pos, vel, w, [1.0, 8.0], box)
+    assert c["full_rebuilds"] >= 1
+    assert c["collisions"] > 5 * N  # ~12 collisions per disc
+    assert abs(0.5 * np.sum(vel**2) / E0 - 1.0) < 1e-12
+    assert c["overlap_corrections"] == 0 and ov < 1e-12
+    assert K.min_distance(pos, box) >= 1.0 - 1e-12
+
+
 @pytest.fixture(scope="module")
 def equilibrium_034():
     """An elastic smooth gas at phi = 0.34 run for 40 time units (~120 collisions per disc) after 10 to forget the lattice."""
@@ -186,8 +202,14 @@ def test_poisson_pair_kicks_equal_fixed_interval_kicks():
         out, c, _ = _advance(pos, vel, w, ts, box, **kw)
         res[mode] = _steady(ts, out["T_tr"], out["T_rot"])
     (t0, r0), (t1, r1) = res[0], res[1]
-    assert abs(t0.mean - t1.mean) < 3 * math.hypot(t0.err, t1.err), (t0, t1)
-    assert abs(r0.mean - r1.mean) < 3 * math.hypot(r0.err, r1.err), (r0, r1)
+    # The blocking errors of a 120-unit window understate the run-to-run scatter (the collective
+    # flow is correlated over tens of time units): over kick seeds 5-8 of this setup the
+    # difference of the two modes scattered by 0.028 in T_tr (rms) against quoted combined errors
+    # of 0.008-0.013, and by 0.0045 in R against 0.0016-0.0028 (neighbour-list kernel); so the
+    # errors are scaled by that measured factor, ~2.5, before the 3-sigma comparison.
+    scatter = 2.5
+    assert abs(t0.mean - t1.mean) < 3 * scatter * math.hypot(t0.err, t1.err), (t0, t1)
+    assert abs(r0.mean - r1.mean) < 3 * scatter * math.hypot(r0.err, r1.err), (r0, r1)
     # the comparison resolves a few per cent (benchmarks/ed/kicks.json: 0.5-1.6% errors at 300 time units)
     assert math.hypot(t0.err, t1.err) / t1.mean < 0.025
 

@@ -55,7 +55,7 @@ def reference_kernel(commit: str):
     return mod
 
 
-def run(kern, plan, st, duration, profile=False, kicks=None, cell_side=None):
+def run(kern, plan, st, duration, profile=False, kicks=None, **extra):
     s = plan.scenes[0]
     pos, vel, w, age = (np.array(x[0]) for x in (st.pos, st.vel, st.w, st.age))
     counts = np.zeros(len(kern.COUNT_NAMES), np.int64)
@@ -65,32 +65,31 @@ def run(kern, plan, st, duration, profile=False, kicks=None, cell_side=None):
               kick_rate=float(plan.kick_rate[0]) * (1.0 if kicks is None else kicks / plan.kicks_mft), base=ed._seed_base(s.protocol.seed),
               counter=int(st.counter[0]), next_kick=float(st.next_kick[0]), local_cells=plan.local_cells,
               counts=counts, stats=np.zeros(1))
-    if cell_side is not None:
-        kw["cell_side"] = cell_side
+    kw.update(extra)  # a kernel's own knobs (cell_side of the cell kernel, skin of the list kernel)
     prof = None
     if profile:
-        prof = np.zeros((len(K.PROFILE_NAMES), 2), np.int64)
+        prof = np.zeros((len(kern.PROFILE_NAMES), 2), np.int64)
         kw["profile"] = prof
     out, cpu, wall, load, c = timed_advance(kern, (pos, vel, w, age), duration, kw)
     r = dict(cpu_s=cpu, wall_s=wall, load1=load, T_tr=float(np.mean(out["T_tr"])),
              collisions_per_cpu_s=c["collisions"] / cpu, counts=c, final_pos_checksum=float(np.sum(pos)))
     if profile:
-        r["profile"] = {n: {"cycles": int(prof[k, 0]), "events": int(prof[k, 1])} for k, n in enumerate(K.PROFILE_NAMES)}
+        r["profile"] = {n: {"cycles": int(prof[k, 0]), "events": int(prof[k, 1])} for k, n in enumerate(kern.PROFILE_NAMES)}
     return r
 
 
 def split(r):
     """Shares of the profiled cycles and ns per event (at the profiled run's cycles per CPU second)."""
     p = r["profile"]
-    total = sum(p[n]["cycles"] for n in ("collisions", "kicks", "cell_crossings", "stale_events", "samples"))
+    total = sum(v["cycles"] for n, v in p.items() if n != "heap_updates")
     hz = total / r["cpu_s"]
     return {n: {"share": p[n]["cycles"] / total, "ns_per_event": 1e9 * p[n]["cycles"] / hz / max(p[n]["events"], 1),
-                "events": p[n]["events"]} for n in K.PROFILE_NAMES} | {"cycles_per_cpu_s": hz}
+                "events": p[n]["events"]} for n in p} | {"cycles_per_cpu_s": hz}
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--ref", nargs="+", default=["38d6d27", "ae1e7fe"])
+    ap.add_argument("--ref", nargs="+", default=["98536a9"])
     ap.add_argument("--time", type=float, default=10.0)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default=str(Path(__file__).with_name("profile.json")))
@@ -103,16 +102,12 @@ def main():
     eng, plan, st = steady_start(scene)
     for kern in kernels.values():  # compile (or load from the cache) and warm
         run(kern, plan, st, 0.2, profile=hasattr(kern, "PROFILE_NAMES"))
-    variants = {n: (k, None, None) for n, k in kernels.items()}
-    # the reference kernel with this tree's cells: the same trajectory as "after" where the change
-    # is a refactor at fixed cells (equal checksums)
-    sigma_cells = K.cell_size(scene.particles.N, plan.box, scene.particles.diameter)
-    variants["before, this tree's cells"] = (kernels["before"], None, sigma_cells)
-    variants["after, ed_kicks 0.25"] = (K, 0.25, None)  # the knob's speed (the default stays 1: see README)
+    variants = {n: (k, None) for n, k in kernels.items()}
+    variants["after, ed_kicks 0.25"] = (K, 0.25)  # the knob's speed (the default stays 1: see README)
     runs = {n: [] for n in variants}
     for _ in range(args.repeats):
-        for name, (kern, kicks, side) in variants.items():
-            r = run(kern, plan, st, args.time, kicks=kicks, cell_side=side)
+        for name, (kern, kicks) in variants.items():
+            r = run(kern, plan, st, args.time, kicks=kicks)
             runs[name].append(r)
             print(name, json.dumps({k: r[k] for k in ("cpu_s", "collisions_per_cpu_s", "load1")}), flush=True)
     prof = {n: run(k, plan, st, args.time, profile=True) for n, k in kernels.items() if hasattr(k, "PROFILE_NAMES")}
@@ -122,9 +117,7 @@ def main():
     result = {"machine": machine(), "scene": scene.name, "N": scene.particles.N, "ref_commits": args.ref,
               "duration": args.time, "median_collisions_per_cpu_s": med, "best_collisions_per_cpu_s": best,
               "speedup_median": med["after"] / med["before"], "speedup_best": best["after"] / best["before"],
-              "same_trajectory_at_this_trees_cells": len({r["final_pos_checksum"] for n in ("after", "before, this tree's cells")
-                                                          for r in runs[n]}) == 1,
-              "cell_side_after": sigma_cells,
+              "skin_radius_after": K.skin_radius(scene.particles.N, plan.box, scene.particles.diameter),
               "split": sp, "runs": runs, "profiled_runs": prof}
     Path(args.out).write_text(json.dumps(result, indent=1))
     print(json.dumps(sp, indent=1))

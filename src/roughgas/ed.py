@@ -297,14 +297,14 @@ class EventDriven:
             counts = {k: int(v) for k, v in zip(K.COUNT_NAMES, st.counts[b])}
             xi0 = s.driving.xi0
             out.append({
-                "engine": "ed", "method": "event-driven hard discs (cells, 4-ary heap, pair kicks at Poisson times)",
+                "engine": "ed", "method": "event-driven hard discs (neighbour lists with skins, 4-ary heap, pair kicks at Poisson times)",
                 "seed": s.protocol.seed, "N": N, "compile_s": st.compile_s, "collisions_per_s": rate,
                 "events_per_s": st.timed_events / st.run_wall if st.run_wall > 0 else float("nan"),
                 "tc_mean_free_times": plan.tc_mft, "tc": float(plan.tc[b]), "kicks_per_mean_free_time": plan.kicks_mft,
                 "kick_rate": float(plan.kick_rate[b]),
                 "kick_sd": float(xi0 * math.sqrt(0.5 * (N - 1) / plan.kick_rate[b])) if xi0 > 0 else 0.0,
                 "mean_free_time_ref": float(plan.mean_free_time[b]),
-                "cell_side": K.cell_size(N, plan.box, s.particles.diameter),
+                "skin_radius": K.skin_radius(N, plan.box, s.particles.diameter),
                 **counts,
                 "equilibration_collisions": int(st.eq_counts[b, 0]),
                 "max_overlap": float(st.max_overlap[b]),
@@ -333,7 +333,7 @@ def run(scene, *, progress: bool = False, checkpoint_dir=None, resume: bool = Fa
 
     Samples t = 0, sample_interval, ... duration [time] (t = 0 when driving starts): T_tr, T_rot
     [energy], cumulative collisions since t = 0; info["observables"]["T_tr_local"]; info: the
-    counters of ``roughgas.ed_kernel.COUNT_NAMES`` (collisions, cell crossings, kicks, stale
+    counters of ``roughgas.ed_kernel.COUNT_NAMES`` (collisions, list rebuilds, kicks, stale
     events, guarded collisions, overlap corrections, predictions), max_overlap, the knobs, wall_s,
     compile_s (chunks that compiled, including running them), collisions_per_s (the others).
     With ``checkpoint_dir`` the driver checkpoints there (atomically); ``resume=True`` continues

@@ -10,6 +10,8 @@ the skin radius s of, and a list of the discs whose anchors lie within rl = sigm
 so a disc's collisions are predicted only against its list (~5 discs at phi = 0.34); when it
 reaches the rim of its skin it takes its present position as anchor and its lists are found
 again from a grid of anchors (cells of side >= rl, searched 3 x 3).
+A list that would outgrow its room (``LIST_ROOM``) makes every disc re-anchored and every list
+rebuilt with twice the room (counted in full_rebuilds; not seen at the default room).
 
 Events. Each disc i has exactly one pending event, the earliest of
   * a collision with a disc j of its list, at the smallest root of
