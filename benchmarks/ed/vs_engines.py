@@ -13,11 +13,11 @@ Writes benchmarks/ed/vs_engines.json, vs_engines.md and vs_engines.png.
     PYTHONPATH=src python benchmarks/ed/vs_engines.py      # ~1 min (after error_cost.py dense)
 """
 
-import hashlib
 import json
 import os
 import re
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -29,6 +29,8 @@ from roughgas.output import driven_meanfield_params, measured_steady_state
 from roughgas.scenes import load_scene
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+from _numerics import numerics_hashes  # noqa: E402
 coll = json.loads((HERE / "collective.json").read_text())
 dense = json.loads((HERE.parent / "simulator" / "error_cost.json").read_text())["dense"]
 ref = dense["reference"]
@@ -62,9 +64,7 @@ rows.append(dict(engine="DSMC (N = 11025)", T_tr=s["T_tr"], T_tr_stat=s["T_tr_er
                  load1=os.getloadavg()[0], **err(s["T_tr"], s["R"], s["T_tr_err"], s["R_err"], s["T_rot_err"])))
 print(json.dumps(rows[-1]), flush=True)
 # only the points made with this checkout's soft numerics (error_cost.json keeps older ones apart)
-SRC = HERE.parent.parent / "src" / "roughgas"
-now = {f: hashlib.sha1((SRC / f).read_bytes()).hexdigest()[:12] for f in ("contact.py", "integrator.py", "multistep.py",
-                                                                          "simulate.py")}
+now = numerics_hashes()  # a change shown to keep results maps to the hash it reproduces
 for p in dense["rows"]:
     if "failed" in p or p.get("hashes") != now:
         continue

@@ -24,7 +24,8 @@ system) and per collision, with the load average recorded at every point; the ma
 good as this shared 2-core host (load varies while it runs; the ratios within one stage are the
 meaningful part). Each point is cached in error_cost.json with the hashes of the files that
 define the soft numerics (contact.py, integrator.py, multistep.py, simulate.py); a point whose
-hashes differ from the checkout is re-run, so the study re-runs only what a code change touches.
+hashes differ from the checkout is re-run, so the study re-runs only what a code change touches
+(a change shown to keep the results is recorded in equivalent_code.json: ``benchmarks/_numerics.py``).
 
     .venv/bin/python benchmarks/simulator/error_cost.py [dilute] [dense] [--table-only] [--force] [--reference]
 
@@ -34,7 +35,6 @@ those grid points, in that order, keeping the other cached rows.) ~25 min at loa
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import sys
@@ -43,6 +43,7 @@ import time
 import numpy as np
 
 from _common import HERE, machine, markdown_table, save
+from _numerics import numerics_hashes
 
 from roughgas import dsmc, ed
 from roughgas import meanfield as mf
@@ -68,11 +69,11 @@ GRIDS = {
 #: result name (error_cost.json/.md/.png); another name lets a second process add points without
 #: racing the first for the file (merge its rows afterwards)
 NAME = os.environ.get("EC_NAME", "error_cost")
-NUMERICS_FILES = ("contact.py", "integrator.py", "multistep.py", "simulate.py")
 
 
 def code_hashes() -> dict:
-    return {f: hashlib.sha1((REPO / "src" / "roughgas" / f).read_bytes()).hexdigest()[:12] for f in NUMERICS_FILES}
+    """Hashes of the soft numerics files, a proven-equivalent change mapped to the hash it reproduces."""
+    return numerics_hashes()
 
 
 def mf_start(scene):
