@@ -3,7 +3,7 @@ r"""Event-driven (ED) hard discs: the paper's own method, the reference of the o
 ``roughgas.ed.run(scene)`` (and ``roughgas simulate SCENE --engine ed``) simulates the N hard
 discs of a scene exactly: straight flights between instantaneous binary collisions at the exact
 contact times, each collision by the rule of ``roughgas.collision`` (r_n, r_t^m, mu, q, spins).
-The compiled event loop (cells, calendar, kicks, samples) is ``roughgas.ed_kernel``; this module
+The compiled event loop (neighbour lists, calendar, kicks, samples) is ``roughgas.ed_kernel``; this module
 holds the host side: scenes, protocol, numerics, state, checkpoints. The method is described in
 docs/physics.md#event-driven-hard-discs.
 
