@@ -720,8 +720,11 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                 if _rebuild(i, pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
                     p1 = i
                 else:
-                    # a list would overflow (never seen at the default room): every list anew
-                    nl = _relist_all(t, pos, vel, tl, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2)
+                    # a list would overflow (not seen at the default room): every disc re-anchored,
+                    # every list anew with twice the room (a room the lists just outgrew would
+                    # fit the fresh anchors and overflow again)
+                    nl = _relist_all(t, pos, vel, tl, anc, acell, np.empty((N, 2 * (nl.shape[1] - 1) + 1), np.int32),
+                                     nn, ahead, anxt, aprv, Ma, aell, box, rl2)
                     _predict_all(t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box,
                                  sig2, s2)
                     _heapify(heap, hkey, hpos, ev_time)
