@@ -156,11 +156,12 @@ def build(spec: NeighborSpec, position) -> PairList:
         side = box / nc
         c = jnp.clip(jnp.floor(position / side).astype(jnp.int32), 0, nc - 1)
         cid = c[:, 0] * nc + c[:, 1]
-        order = jnp.argsort(cid).astype(jnp.int32)
-        sorted_cid = cid[order]
-        cells = jnp.arange(nc * nc, dtype=jnp.int32)
-        start = jnp.searchsorted(sorted_cid, cells, side="left").astype(jnp.int32)
-        count = jnp.searchsorted(sorted_cid, cells, side="right").astype(jnp.int32) - start
+        me1 = jnp.arange(n, dtype=jnp.int32)
+        # the stable argsort of cid as one sort of the distinct integers cid N + index: XLA CPU
+        # sorts plain integer keys ~5x faster than (key, index) pairs with a comparator
+        order = (jnp.sort(cid.astype(jnp.int64) * n + me1) % n).astype(jnp.int32)
+        count = jnp.zeros((nc * nc,), jnp.int32).at[cid].add(1)
+        start = jax.lax.associative_scan(jnp.add, count) - count  # the first of each cell in ``order``
         cell_overflow = jnp.max(count) > cap
         slot = jnp.arange(cap, dtype=jnp.int32)
         table = jnp.where(slot < count[:, None], order[jnp.clip(start[:, None] + slot, 0, n - 1)], n)
@@ -168,22 +169,42 @@ def build(spec: NeighborSpec, position) -> PairList:
         # pair of distinct cells is searched once (distinct for n_cells >= 3)
         off = jnp.asarray([(0, 0), (1, -1), (1, 0), (1, 1), (0, 1)], jnp.int32)
         nb_ = (c[:, None, :] + off[None]) % nc
-        cand = table[nb_[..., 0] * nc + nb_[..., 1]].reshape(n, 5 * cap)
-        me = jnp.arange(n, dtype=jnp.int32)[:, None]
-        own = (jnp.arange(5 * cap) < cap)[None, :]
+        width = 5 * cap
+        cand = table[nb_[..., 0] * nc + nb_[..., 1]].reshape(n, width)
+        me = me1[:, None]
+        own = (jnp.arange(width) < cap)[None, :]
         real = (cand < n) & jnp.where(own, cand > me, True)
         dr = minimum_image(position[jnp.where(real, cand, 0)] - position[:, None, :], box)
         mask = real & (jnp.sum(dr * dr, axis=-1) < cut2)
-        # particle-major compaction: row offsets by a prefix sum over N, ranks within the
-        # (5 cap)-wide rows; keeps i = me ascending without sorting P keys
+        # particle-major compaction: row r's pairs fill slots row_start[r] ... in column order,
+        # which keeps i = r ascending without sorting P keys
         row_count = jnp.sum(mask, axis=1, dtype=jnp.int32)
         n_pairs = jnp.sum(row_count)
         row_start = jax.lax.associative_scan(jnp.add, row_count) - row_count  # cumsum: ~3x slower on CPU
-        target = jnp.where(mask, row_start[:, None] + jnp.cumsum(mask, axis=1, dtype=jnp.int32) - 1, spec.pair_capacity)
-        pad = jnp.full((spec.pair_capacity,), n - 1, jnp.int32)
-        i = pad.at[target.ravel()].set(jnp.broadcast_to(me, mask.shape).ravel(), mode="drop")
-        j = pad.at[target.ravel()].set(cand.ravel(), mode="drop")
-        valid = jnp.arange(spec.pair_capacity) < n_pairs
+        pcap = spec.pair_capacity
+        k = jnp.arange(pcap, dtype=jnp.int32)
+        valid = k < n_pairs
+        # i[k]: the row whose slots hold k = the number of rows r >= 1 starting at or before k
+        # (rows are contiguous and row_start ascends; padding slots get N - 1)
+        marks = jnp.zeros((pcap,), jnp.int32).at[row_start[1:]].add(1, mode="drop")
+        i = jax.lax.associative_scan(jnp.add, marks)
+        if width <= 64:
+            # j[k]: the m-th (m = k - row_start[i]) candidate of row i inside the cutoff, found in
+            # the row's mask as a 64-bit word (clear the m lowest set bits, take the lowest): O(P)
+            # elementwise work instead of a scatter of all N x width candidates (2x the build)
+            bits = jnp.sum(jnp.where(mask, jnp.left_shift(jnp.uint64(1), jnp.arange(width, dtype=jnp.uint64)),
+                                     jnp.uint64(0)), axis=1, dtype=jnp.uint64)
+            word = bits[i]
+            m = k - row_start[i]
+            for t in range(width - 1):
+                word = jnp.where(t < m, word & (word - jnp.uint64(1)), word)
+            lowest = word & (~word + jnp.uint64(1))
+            col = jax.lax.population_count(lowest - jnp.uint64(1)).astype(jnp.int32)
+            j = jnp.where(valid, cand.reshape(-1)[i * width + col], n - 1)
+        else:
+            rank = jax.lax.associative_scan(jnp.add, mask.astype(jnp.int32), axis=1) - 1
+            target = jnp.where(mask, row_start[:, None] + rank, pcap)
+            j = jnp.full((pcap,), n - 1, jnp.int32).at[target.ravel()].set(cand.ravel(), mode="drop")
         sentinel = jnp.asarray(n, jnp.int64) * n
         key = jnp.where(valid, jnp.minimum(i, j).astype(jnp.int64) * n + jnp.maximum(i, j), sentinel)
     if spec.n_cells == 0:
