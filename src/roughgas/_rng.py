@@ -53,4 +53,7 @@ def normals(key, shape):
     u2 = (((z >> np.uint64(8)) & np.uint64(0xFFFFFF)).astype(jnp.float32) + np.float32(0.5)) * scale
     r = jnp.sqrt(np.float32(-2.0) * jnp.log(u1))
     angle = np.float32(2.0 * np.pi) * u2
-    return jnp.concatenate([r * jnp.cos(angle), r * jnp.sin(angle)])[:size].reshape(shape)
+    # the cosines then the sines, as rows of one (2, half) array: the same values as concatenating
+    # them, but XLA CPU then evaluates cos and sin in straight loops (a fused concatenate picks
+    # one per element: ~1.5x the kick's cost at N = 11025)
+    return (r[None, :] * jnp.stack([jnp.cos(angle), jnp.sin(angle)])).reshape(-1)[:size].reshape(shape)
