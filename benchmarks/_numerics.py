@@ -18,8 +18,11 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 SRC = HERE.parent / "src" / "roughgas"
 EQUIVALENT = HERE / "simulator" / "equivalent_code.json"
-#: the files whose content defines the soft-sphere numerics of a benchmark point
-NUMERICS_FILES = ("contact.py", "integrator.py", "multistep.py", "simulate.py")
+#: the files whose content defines the soft-sphere results of a benchmark point (the first four
+#: since the cache began; the others since 98536a9: a point recorded without them was made by
+#: code equal in results to the baseline hashes of equivalent_code.json)
+NUMERICS_FILES = ("contact.py", "integrator.py", "multistep.py", "simulate.py",
+                  "neighbors.py", "_rng.py", "initial.py", "engines/_soft.py")
 
 
 def file_hash(name: str) -> str:
@@ -27,12 +30,13 @@ def file_hash(name: str) -> str:
     return hashlib.sha1((SRC / name).read_bytes()).hexdigest()[:12]
 
 
+def _load() -> dict:
+    return json.loads(EQUIVALENT.read_text()) if EQUIVALENT.exists() else {"entries": []}
+
+
 def equivalences() -> dict[tuple[str, str], str]:
     """(file, hash) -> the hash whose results it reproduces, from equivalent_code.json."""
-    if not EQUIVALENT.exists():
-        return {}
-    entries = json.loads(EQUIVALENT.read_text())["entries"]
-    return {(e["file"], e["hash"]): e["same_results_as"] for e in entries}
+    return {(e["file"], e["hash"]): e["same_results_as"] for e in _load()["entries"]}
 
 
 def canonical(name: str, digest: str, eq: dict | None = None) -> str:
@@ -51,3 +55,14 @@ def numerics_hashes() -> dict[str, str]:
     """The checkout's numerics files, each by the canonical hash of its results."""
     eq = equivalences()
     return {f: canonical(f, file_hash(f), eq) for f in NUMERICS_FILES}
+
+
+def same_numerics(stored: dict | None, now: dict | None = None) -> bool:
+    """Whether a point cached with hashes ``stored`` was made by code with the checkout's results.
+
+    A file missing from ``stored`` (tracked only since the baseline) counts at its baseline hash."""
+    if stored is None:
+        return False
+    now = numerics_hashes() if now is None else now
+    full = {**_load().get("baseline", {}).get("hashes", {}), **stored}
+    return all(full.get(f) == h for f, h in now.items())

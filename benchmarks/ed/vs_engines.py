@@ -30,7 +30,7 @@ from roughgas.scenes import load_scene
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from _numerics import numerics_hashes  # noqa: E402
+from _numerics import numerics_hashes, same_numerics  # noqa: E402
 coll = json.loads((HERE / "collective.json").read_text())
 dense = json.loads((HERE.parent / "simulator" / "error_cost.json").read_text())["dense"]
 ref = dense["reference"]
@@ -66,7 +66,7 @@ print(json.dumps(rows[-1]), flush=True)
 # only the points made with this checkout's soft numerics (error_cost.json keeps older ones apart)
 now = numerics_hashes()  # a change shown to keep results maps to the hash it reproduces
 for p in dense["rows"]:
-    if "failed" in p or p.get("hashes") != now:
+    if "failed" in p or not same_numerics(p.get("hashes"), now):
         continue
     label = (f"soft t_n = {p['t_n_multiple']:g} x default ({p['t_n'] / dense['tau']:.3g} mft), "
              f"{p['steps_per_contact']:g} steps" + (" (default)" if (p["t_n_multiple"], p["steps_per_contact"]) == (1.0, 20.0) else ""))

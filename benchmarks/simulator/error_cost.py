@@ -43,7 +43,7 @@ import time
 import numpy as np
 
 from _common import HERE, machine, markdown_table, save
-from _numerics import numerics_hashes
+from _numerics import numerics_hashes, same_numerics
 
 from roughgas import dsmc, ed
 from roughgas import meanfield as mf
@@ -213,7 +213,7 @@ def run_stage(stage, data, force) -> None:
     rows, now = [], code_hashes()
     for mult, spc in points(stage):
         r = old.get((mult, spc))
-        if force or r is None or r.get("hashes") != now:
+        if force or r is None or not same_numerics(r.get("hashes"), now):
             try:
                 r = soft_point(stage, scene, mult, spc, t_skip)
             except simulate.SimulationError as e:  # e.g. the overlap guard: part of the map
@@ -257,8 +257,8 @@ def tabulate(data) -> str:
             continue
         ref = st["reference"]
         now = code_hashes()
-        stale = [r for r in st["rows"] if r.get("hashes") != now]  # made with other numerics code: listed apart
-        fresh = [r for r in st["rows"] if r.get("hashes") == now]
+        stale = [r for r in st["rows"] if not same_numerics(r.get("hashes"), now)]  # made with other numerics code: listed apart
+        fresh = [r for r in st["rows"] if same_numerics(r.get("hashes"), now)]
         derived(st["rows"], ref, st["tau"])
         if stage == "dilute":
             how = (f"N = {st['N']}, {st['rows'][0]['seeds']} seeds x {st['duration']:g} time units per point "
@@ -316,7 +316,7 @@ def plot(data) -> None:
         return
     fig, axes = plt.subplots(len(stages), 3, figsize=(15, 4 * len(stages)), constrained_layout=True, squeeze=False)
     for row_axes, stage in zip(axes, stages):
-        st = dict(data[stage], rows=[r for r in data[stage]["rows"] if r.get("hashes") == code_hashes()])
+        st = dict(data[stage], rows=[r for r in data[stage]["rows"] if same_numerics(r.get("hashes"))])
         ref = "DSMC, phi = 0.05" if stage == "dilute" else "ED, phi = 0.34"
         for ax, key in zip(row_axes, ("T_tr", "T_rot", "R")):
             for spc in sorted({r["steps_per_contact"] for r in st["rows"]}):
