@@ -176,3 +176,38 @@ def test_frictionless_leaves_spins(collide):
     assert np.all(w == 0.0)
     assert abs(j_t) < 1e-4 * abs(j_n)  # apse-frame component of the turning normal force
     assert r_t == pytest.approx(-1.0, abs=2e-3)  # apse-frame geometry at t_n g_ct / d = 1e-3
+
+
+@pytest.mark.parametrize("r_tm, mu", [(-1.0, 0.5), (-1.0, math.inf), (0.4, 0.0)])
+def test_force_free_impulse_ratio_skips_nothing(r_tm, mu):
+    """An impulse_ratio law whose rule gives r_t = -1 (r_t^m = -1, or mu = 0: r_t^C = -1) has
+    J_t* = 0 at every touch, so ContactLaw marks it ``no_tangential_force`` and pair_forces skips
+    the law: the forces, torques, R and H must equal the full law's exactly (== treats the full
+    law's signed zeros as zeros) on random touching, new, ongoing and separated pairs."""
+    import dataclasses
+
+    law = ContactLaw.from_restitution(0.9, r_tm, mu, 0.01)
+    assert law.no_tangential_force
+    full = dataclasses.replace(law, no_tangential_force=False)
+    rng = np.random.default_rng(5)
+    n_pairs = 400
+    dist = rng.uniform(0.97, 1.03, n_pairs)
+    ang = rng.uniform(0, 2 * np.pi, n_pairs)
+    r_ij = jnp.asarray(np.stack([dist * np.cos(ang), dist * np.sin(ang)], axis=1))
+    g = jnp.asarray(rng.normal(size=(n_pairs, 2)))
+    w = jnp.asarray(rng.normal(size=n_pairs))
+    ov_prev = jnp.asarray(np.where(rng.random(n_pairs) < 0.5, rng.uniform(0, 0.02, n_pairs), 0.0))
+    tr_prev = jnp.asarray(rng.normal(size=n_pairs))
+    from roughgas.contact import pair_forces
+
+    outs = [jax.jit(lambda lw: pair_forces(lw, r_ij, g, g, w, jnp.zeros(n_pairs), ov_prev, tr_prev, 0.5, 5e-4))(lw)
+            for lw in (law, full)]
+    assert int(jnp.sum(outs[0].overlap > 0)) > 50  # the sample holds contacts
+    for name in ("force", "torque", "xi", "budget", "overlap", "normal_trial", "new_contact"):
+        assert bool(jnp.all(getattr(outs[0], name) == getattr(outs[1], name))), name
+    # a batch mixing force-free and frictional laws compiles the full law for all
+    from roughgas._pytree import stack
+
+    assert not stack([law, ContactLaw.from_restitution(0.9, 0.4, 0.5, 0.01)]).no_tangential_force
+    with pytest.raises(ParameterError, match="no_tangential_force"):
+        dataclasses.replace(ContactLaw.from_restitution(0.9, 0.4, 0.5, 0.01), no_tangential_force=True)

@@ -271,6 +271,13 @@ class ContactLaw(eqx.Module):
             Left None it is derived from ``tangential_model`` (``MIXED_MODELS`` if that is
             traced or not all equal); given, it must agree with a concrete
             ``tangential_model``.
+        no_tangential_force: static: True for an impulse_ratio law (compiled_model) whose every
+            element has r_t^m = -1 or mu = 0. Its tangential impulse J_t* is then zero at every
+            touch, so R, F_t and H stay exact zeros and the normal boost is 1: ``pair_forces``
+            skips the law (same results; the smooth peer scene paid 1.48x the spring for it).
+            Left None it is derived from concrete fields (False when traced); given True, the
+            fields must allow it. The spring keeps its force-free displacement xi, so it is
+            never set there.
     """
 
     normal_stiffness: jnp.ndarray = eqx.field(converter=jnp.asarray)
@@ -283,11 +290,22 @@ class ContactLaw(eqx.Module):
     rule_normal_restitution: jnp.ndarray = eqx.field(converter=jnp.asarray, default=1.0)
     rule_max_tangential_restitution: jnp.ndarray = eqx.field(converter=jnp.asarray, default=-1.0)
     compiled_model: str | None = eqx.field(static=True, default=None)
+    no_tangential_force: bool | None = eqx.field(static=True, default=None)
 
     def __post_init__(self):
         if self.compiled_model is None:
             used = _models_used(self.tangential_model)
             self.compiled_model = MIXED_MODELS if used is None else used
+        if self.no_tangential_force is None:
+            self.no_tangential_force = self._force_free()
+
+    def _force_free(self) -> bool:
+        """Every element an impulse_ratio law with r_t^m = -1 or mu = 0 (concrete fields only)."""
+        fields = (self.friction, self.rule_max_tangential_restitution)
+        if self.compiled_model != "impulse_ratio" or any(isinstance(x, jax.core.Tracer) for x in fields):
+            return False
+        mu, rtm = (np.asarray(x) for x in fields)
+        return bool(np.all((mu == 0) | (rtm == -1)))
 
     def __check_init__(self):
         used = _models_used(self.tangential_model)
@@ -296,6 +314,11 @@ class ContactLaw(eqx.Module):
                 self.compiled_model != MIXED_MODELS and used not in (None, self.compiled_model)):
             raise ParameterError(f"compiled_model = {self.compiled_model!r} does not match tangential_model "
                                  f"(which uses {used!r}); allowed {list(allowed)}")
+        fields = (self.friction, self.rule_max_tangential_restitution)
+        if self.no_tangential_force and (self.compiled_model != "impulse_ratio" or (
+                not any(isinstance(x, jax.core.Tracer) for x in fields) and not self._force_free())):
+            raise ParameterError("no_tangential_force = True needs an impulse_ratio law with r_t^m = -1 or mu = 0 "
+                                 f"in every element (compiled_model = {self.compiled_model!r})")
         check_range("normal_stiffness (k_n)", self.normal_stiffness, 0.0, math.inf, low_open=True, high_open=True)
         check_range("normal_damping (gamma_n)", self.normal_damping, 0.0, math.inf, high_open=True)
         check_range("tangential_stiffness (k_t)", self.tangential_stiffness, 0.0, math.inf, high_open=True)
@@ -308,11 +331,15 @@ class ContactLaw(eqx.Module):
 
     @classmethod
     def batch_compatible(cls, laws):
-        """The laws of a batch with one ``compiled_model`` (``roughgas._pytree.stack`` calls
-        this before stacking): unchanged when they agree, else all ``MIXED_MODELS``."""
-        if len({law.compiled_model for law in laws}) <= 1:
-            return list(laws)
-        return [dataclasses.replace(law, compiled_model=MIXED_MODELS) for law in laws]
+        """The laws of a batch with one static structure (``roughgas._pytree.stack`` calls this
+        before stacking): unchanged when they agree; else all ``MIXED_MODELS`` when the compiled
+        models differ, and ``no_tangential_force`` False unless every law has it."""
+        laws = list(laws)
+        if len({law.compiled_model for law in laws}) > 1:
+            laws = [dataclasses.replace(law, compiled_model=MIXED_MODELS, no_tangential_force=False) for law in laws]
+        if len({law.no_tangential_force for law in laws}) > 1:
+            laws = [dataclasses.replace(law, no_tangential_force=False) for law in laws]
+        return laws
 
     # short names for formulas
     @property
@@ -681,6 +708,11 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
     f_n = jnp.where(contact, jnp.maximum(trial, 0.0), 0.0)
     trial = jnp.where(safe, trial, 0.0)
     model = law.compiled_model
+    if law.no_tangential_force:  # impulse_ratio with J_t* = 0 in every element (ContactLaw): exact zeros
+        zeros = jnp.zeros_like(overlap)
+        force = -f_n[..., None] * n
+        return PairForces(force=force, torque=zeros, xi=zeros, budget=zeros, overlap=overlap, normal_trial=trial,
+                          new_contact=new)
     if model != "impulse_ratio":
         f_t_cs, xi_cs = _cundall_strack(law, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev,
                                         trial_prev, dt)

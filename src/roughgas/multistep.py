@@ -156,8 +156,10 @@ def window_try(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int):
         v = v + f * (0.5 * dt / m)
         w = w + tq * (0.5 * dt / inertia)
         dev = jnp.maximum(dev, jnp.sum((v - v0) ** 2, axis=-1))
-        new = new + jnp.sum(out.new_contact, dtype=new.dtype)
-        max_ov = jnp.maximum(max_ov, jnp.max(out.overlap))
+        # per pair, summed / maximised once after the loop (same integers and maximum; two
+        # reductions fewer per fine step)
+        new = new + out.new_contact.astype(new.dtype)
+        max_ov = jnp.maximum(max_ov, out.overlap)
         xi = out.xi
         bu = out.budget
         tr = jnp.where(out.overlap > 0, out.normal_trial, 0.0)
@@ -165,8 +167,10 @@ def window_try(cfg: ig.Config, s: ig.State, params: ig.Params, n_steps: int):
         return x, v, w, f, tq, xi, ov, tr, bu, dev, new, max_ov
 
     zero_n = jnp.zeros((a_cap + 1,), x.dtype)
-    init = (x, v, w, f, tq, xi, ov, tr, bu, zero_n, jnp.zeros((), s.collisions.dtype), jnp.zeros((), x.dtype))
+    init = (x, v, w, f, tq, xi, ov, tr, bu, zero_n, jnp.zeros((p_cap,), s.collisions.dtype),
+            jnp.zeros((p_cap,), x.dtype))
     x, v, w, f, tq, xi, ov, tr, bu, dev, new, max_ov = jax.lax.fori_loop(0, n_steps, fine, init)
+    new, max_ov = jnp.sum(new, dtype=new.dtype), jnp.max(max_ov)
 
     def put(full, part):
         return full.at[act_idx].set(part[:a_cap], mode="drop")

@@ -54,6 +54,7 @@ an overlap beyond 5% of the diameter, a non-finite value, or capacity that canno
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -208,8 +209,9 @@ def contact_laws(scenes, plan: Plan):
     each scene's (r_n, r_t^m, mu) at the plan's contact time, and the elastic smooth law (r_n = 1,
     r_t^m = -1, mu = inf) of the equilibration, in the scene's tangential model: neither model
     exerts a tangential force there (k_t = 0; J_t* = 0 at r_t^m = -1), and sharing the run's
-    static structure (``compiled_model``) lets the equilibration run through the run's compiled
-    chunk (``roughgas.engines._soft``)."""
+    static structure (``compiled_model``, ``no_tangential_force``: the equilibration law takes the
+    run law's) lets the equilibration run through the run's compiled chunk
+    (``roughgas.engines._soft``)."""
     p = scenes[0].particles
 
     def law(s, r_n, r_tm, mu):
@@ -218,7 +220,9 @@ def contact_laws(scenes, plan: Plan):
 
     laws = [law(s, s.collision.normal_restitution, s.collision.max_tangential_restitution, s.collision.friction)
             for s in scenes]
-    return laws, [law(s, 1.0, -1.0, math.inf) for s in scenes]
+    eq = [dataclasses.replace(law(s, 1.0, -1.0, math.inf), no_tangential_force=run.no_tangential_force)
+          for s, run in zip(scenes, laws)]
+    return laws, eq
 
 
 def batch_params(scenes, plan: Plan):
