@@ -23,6 +23,8 @@ Events. Each disc i has exactly one pending event, the earliest of
     phi = 0.34), where it is re-anchored (a list rebuild).
 The pending events sit in an indexed 4-ary min-heap over the discs, keys stored in the heap
 (O(log N) per update).
+Software prefetches fetch the data of the likely next events (the next kick's two discs, the
+heap root's children) while the present one runs; they change no result.
 Positions are lazy: disc i stores r_i at its own time t_i; r_i(t) = r_i + v_i (t - t_i).
 Every collision and kick bumps the disc's event counter; a predicted collision records the
 partner's counter and is discarded as stale (and its disc re-predicted) when that changed.
@@ -65,6 +67,7 @@ import math
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 from .dsmc_sequential import _ZIG_F, _ZIG_K, _ZIG_R, _ZIG_W, _normal, _uniform, _word
@@ -103,6 +106,23 @@ def _cycles(typingctx):
         fn = builder.module.declare_intrinsic("llvm.readcyclecounter", fnty=ir.FunctionType(ir.IntType(64), []))
         return builder.call(fn, [])
     return types.int64(), codegen
+
+
+@intrinsic
+def _prefetch(typingctx, arr, i, j):
+    """Ask the CPU to fetch the cache line of arr[i, j] (2-d) or arr[i] (1-d, j ignored) ahead of
+    use (LLVM prefetch, read, keep in all caches); changes no result."""
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        idx = [args[1]] if aryty.ndim == 1 else [args[1], args[2]]
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, idx, wraparound=False)
+        i8p = builder.bitcast(ptr, ir.IntType(8).as_pointer())
+        i32 = ir.IntType(32)
+        fn = builder.module.declare_intrinsic("llvm.prefetch", fnty=ir.FunctionType(ir.VoidType(), [i8p.type, i32, i32, i32]))
+        builder.call(fn, [i8p, ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+    return types.void(arr, i, j), codegen
 
 
 # ------------------------------------------------------------------------------ indexed heap
@@ -639,6 +659,14 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                 c0 = _cycles()
             i = heap[0]
             te = hkey[0]
+            # the next event's disc is most likely one of the root's children: fetch their rows and
+            # lists while this event runs (no result changes; benchmarks/ed/lists_prototypes.md)
+            for c in range(1, min(5, N)):
+                dq = np.int64(heap[c])
+                _prefetch(rows, dq, 0)
+                _prefetch(rows, dq, 4)
+                _prefetch(nl, dq, 0)
+                _prefetch(col_partner, dq, 0)
             p1 = -1
             p2 = -1
             if next_kick <= te and next_kick < t_target:
@@ -669,6 +697,20 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                     next_kick = t - math.log(u) / kick_rate
                     counts[_C_KICK] += 1
                     ptype = _P_KICK
+                    # the next kick's pair is known now (the stream's next word): fetch its discs'
+                    # rows, lists and heap slots while the events before it run
+                    z2 = _word(base, counter)
+                    qi = np.int64(((z2 >> np.uint64(32)) * np.uint64(N)) >> np.uint64(32))
+                    qj = np.int64(((z2 & np.uint64(0xFFFFFFFF)) * np.uint64(N - 1)) >> np.uint64(32))
+                    qj = qj + 1 if qj >= qi else qj
+                    for dq in (np.int64(inv[qi]), np.int64(inv[qj])):
+                        _prefetch(rows, dq, 0)
+                        _prefetch(rows, dq, 4)
+                        _prefetch(nl, dq, 0)
+                        _prefetch(nn, dq, 0)
+                        _prefetch(hpos, dq, 0)
+                        _prefetch(count, dq, 0)
+                        _prefetch(anc, dq, 0)
                 else:
                     amp = xi0 * math.sqrt(kick_dt)
                     mx = 0.0
