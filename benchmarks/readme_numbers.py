@@ -40,7 +40,7 @@ from typing import Callable
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
-DOCS = ("README.md", "docs/physics.md")  # the documents whose numbers are listed here
+DOCS = ("README.md", "docs/physics.md", "benchmarks/simulator/README.md")  # the documents whose numbers are listed here
 ENGINES = "benchmarks/engines"
 SIMULATOR = "benchmarks/simulator"
 
@@ -186,6 +186,12 @@ def peer_now() -> tuple[float, float]:
 def peer_now_scene(rows: str, scene: str) -> float:
     """The current run's median ratio LAMMPS / ours for one scene: ``rows`` (spring) or ``impulse_ratio_rows``."""
     return next(r["ratio"] for r in load_json(f"{SIMULATOR}/peer.json")[rows] if r["scene"] == scene)
+
+
+def chunk_ab(scene: str, model: str) -> float:
+    """Median speed-up of the checkout's compiled chunks over chunk_ab.json's revision (one process)."""
+    return next(r["speedup"] for r in load_json(f"{SIMULATOR}/chunk_ab.json")["rows"]
+                if r["scene"] == scene and r["model"] == model)
 
 
 def peer_scene(scene: str, field: str) -> float:
@@ -410,6 +416,15 @@ NUMBERS = [
     Number(_S, "costs {}-{}x the spring per unit of\nsimulated time in this run (`impulse_over_spring`)",
            lambda: (min(r["impulse_over_spring"] for r in load_json(f"{SIMULATOR}/peer.json")["impulse_ratio_rows"]),
                     max(r["impulse_over_spring"] for r in load_json(f"{SIMULATOR}/peer.json")["impulse_ratio_rows"])), ".3g"),
+    # this session's speed-ups in one process (benchmarks/simulator/chunk_ab.json)
+    Number("Speed-ups that keep the results bit for bit (session 7; `chunk_ab.py`)",
+           "(load {}-{},\n5 rounds of 4 sample intervals; medians of the per-round ratios): with the spring {}x faster\n"
+           "per unit of simulated time at mu = 0.5 and {}x smooth, with impulse_ratio {}x at mu = 0.5 and\n{}x smooth",
+           lambda: (min(r["load_min"] for r in load_json(f"{SIMULATOR}/chunk_ab.json")["rows"]),
+                    max(r["load_max"] for r in load_json(f"{SIMULATOR}/chunk_ab.json")["rows"]),
+                    *(chunk_ab(sc, m) for m in ("cundall_strack", "impulse_ratio")
+                      for sc in ("paper-fig3-mu0.5", "paper-fig1-rtm-1"))),
+           (".1f", ".1f", ".2f", ".2f", ".2f", ".2f"), doc="benchmarks/simulator/README.md"),
     # ED speed on the idle host (benchmarks/ed/speed.json)
     Number("Event-driven hard discs", "(benchmarks/ed/speed.json, the current kernel, load {}):",
            lambda: (load_json("benchmarks/ed/speed.json")["default_run"]["load1"],), ".1f"),

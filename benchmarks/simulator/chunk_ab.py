@@ -9,7 +9,7 @@ does, ROUNDS times. A shared host's load then hits both alike: the median of the
 is the number to read. Each side advances its own state; equal results (the last T_tr to all
 digits, the collision count, the window redos after every round) show the same trajectory.
 
-    python benchmarks/simulator/chunk_ab.py [REV] [ROUNDS] [SAMPLES]    # writes chunk_ab.json/.md
+    python benchmarks/simulator/chunk_ab.py [REV] [ROUNDS] [SAMPLES]    # writes chunk_ab.json/.md (~5 min)
 
 Environment: AB_SCENES (default paper-fig3-mu0.5,paper-fig1-rtm-1), AB_MODELS (default
 cundall_strack,impulse_ratio). Wall seconds per unit of simulated time of the compiled chunks
@@ -58,7 +58,7 @@ def setup(pkg: str, name: str, model: str):
     return [eng, plan, st]
 
 
-def main(rev: str = "98536a9", rounds: int = 5, samples: int = 2) -> None:
+def main(rev: str = "98536a9", rounds: int = 5, samples: int = 4) -> None:
     rounds, samples = int(rounds), int(samples)
     commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", rev], capture_output=True, text=True,
                             check=True).stdout.strip()
@@ -75,8 +75,6 @@ def main(rev: str = "98536a9", rounds: int = 5, samples: int = 2) -> None:
         sys.path.insert(0, tmp)
         for name in SCENES:
             for model in MODELS:
-                if name == "paper-fig1-rtm-1" and model != MODELS[0]:
-                    continue  # smooth (r_t^m = -1): no tangential force, both laws run the same arithmetic
                 sides = {"rev": setup("roughgas_rev", name, model), "tree": setup("roughgas", name, model)}
                 num = sides["tree"][1].numerics
                 sim_t = samples * num.steps_per_sample * num.dt
