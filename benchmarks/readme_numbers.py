@@ -416,6 +416,10 @@ NUMBERS = [
     Number(_S, "costs {}-{}x the spring per unit of\nsimulated time in this run (`impulse_over_spring`)",
            lambda: (min(r["impulse_over_spring"] for r in load_json(f"{SIMULATOR}/peer.json")["impulse_ratio_rows"]),
                     max(r["impulse_over_spring"] for r in load_json(f"{SIMULATOR}/peer.json")["impulse_ratio_rows"])), ".3g"),
+    # both laws timed in one process (benchmarks/simulator/law_cost.json)
+    Number(_S, "The `impulse_ratio` law costs {}-{}x the spring per unit of\nsimulated time at mu = 0.5",
+           lambda: (lambda r: (min(r), max(r)))(load_json(f"{SIMULATOR}/law_cost.json")["ratios"][
+               "impulse_ratio / cundall_strack (same process)"]), ".3g"),
     # this session's speed-ups in one process (benchmarks/simulator/chunk_ab.json)
     Number("Speed-ups that keep the results bit for bit (session 7; `chunk_ab.py`)",
            "(load {}-{},\n5 rounds of 4 sample intervals; medians of the per-round ratios): with the spring {}x faster\n"
