@@ -417,18 +417,25 @@ def _move(i, t, pos, vel, tl):
     tl[i] = t
 
 
+@njit(inline="always")
+def _move_into_box(i, t, pos, vel, tl, box):
+    """Disc i moved to t and wrapped into [0, box) (the floor can round x / box up to 1: x >= box
+    is folded back once more)."""
+    _move(i, t, pos, vel, tl)
+    for d in range(2):
+        x = pos[i, d] - box * math.floor(pos[i, d] / box)
+        if x >= box:
+            x -= box
+        pos[i, d] = x
+
+
 @njit(**_JIT)
 def _relist_all(t, pos, vel, tl, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
     """Every disc moved to t and into the box and anchored there, the lists built, their room
     doubled until they fit; returns the lists (nl itself where it had room)."""
     N = pos.shape[0]
     for p in range(N):
-        _move(p, t, pos, vel, tl)
-        for d in range(2):
-            x = pos[p, d] - box * math.floor(pos[p, d] / box)
-            if x >= box:
-                x -= box
-            pos[p, d] = x
+        _move_into_box(p, t, pos, vel, tl, box)
     room = nl.shape[1] - 1
     while not _build_lists(pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
         room *= 2
@@ -797,12 +804,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
         out_coll[k] = counts[_C_COLL]
     # end of the call: every disc at t, inside the box
     for p in range(N):
-        _move(p, t, pos, vel, tl)
-        for d in range(2):
-            x = pos[p, d] - box * math.floor(pos[p, d] / box)
-            if x >= box:
-                x -= box
-            pos[p, d] = x
+        _move_into_box(p, t, pos, vel, tl, box)
         age[p] = t - tlast[p]
         pos_io[p, 0] = pos[p, 0]
         pos_io[p, 1] = pos[p, 1]
