@@ -297,13 +297,16 @@ class ContactLaw(eqx.Module):
             used = _models_used(self.tangential_model)
             self.compiled_model = MIXED_MODELS if used is None else used
         if self.no_tangential_force is None:
-            self.no_tangential_force = self._force_free()
+            self.no_tangential_force = self._force_free() is True
 
-    def _force_free(self) -> bool:
-        """Every element an impulse_ratio law with r_t^m = -1 or mu = 0 (concrete fields only)."""
-        fields = (self.friction, self.rule_max_tangential_restitution)
-        if self.compiled_model != "impulse_ratio" or any(isinstance(x, jax.core.Tracer) for x in fields):
+    def _force_free(self) -> bool | None:
+        """Every element an impulse_ratio law with r_t^m = -1 or mu = 0; None where that cannot be
+        known (traced fields of an impulse_ratio law)."""
+        if self.compiled_model != "impulse_ratio":
             return False
+        fields = (self.friction, self.rule_max_tangential_restitution)
+        if any(isinstance(x, jax.core.Tracer) for x in fields):
+            return None
         mu, rtm = (np.asarray(x) for x in fields)
         return bool(np.all((mu == 0) | (rtm == -1)))
 
@@ -314,9 +317,7 @@ class ContactLaw(eqx.Module):
                 self.compiled_model != MIXED_MODELS and used not in (None, self.compiled_model)):
             raise ParameterError(f"compiled_model = {self.compiled_model!r} does not match tangential_model "
                                  f"(which uses {used!r}); allowed {list(allowed)}")
-        fields = (self.friction, self.rule_max_tangential_restitution)
-        if self.no_tangential_force and (self.compiled_model != "impulse_ratio" or (
-                not any(isinstance(x, jax.core.Tracer) for x in fields) and not self._force_free())):
+        if self.no_tangential_force and self._force_free() is False:
             raise ParameterError("no_tangential_force = True needs an impulse_ratio law with r_t^m = -1 or mu = 0 "
                                  f"in every element (compiled_model = {self.compiled_model!r})")
         check_range("normal_stiffness (k_n)", self.normal_stiffness, 0.0, math.inf, low_open=True, high_open=True)
