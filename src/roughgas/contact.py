@@ -71,6 +71,20 @@ L = sqrt(2 max(H, 0) / m_t), the kick is scaled down (s) so that the slip it lea
 direction is at most (1 - BRAKE_FRACTION) p + L when braking and sqrt(p^2 + L^2) otherwise:
 beyond zero the slip energy m_t p^2 / 2 grows only out of the budget, and a contact whose
 budget is spent brakes at most a quarter of its slip per step.
+
+Slip changed from outside. Q = H - (R g_ct + R^2 / (2 m_t)), the budget less the work the rest R
+will do on the present slip, does not change under a contact's own kicks, however R is split. A
+slip change from outside the pair, d_out (another contact's kick on one of the discs), moves it by
+-R d_out: without a response the contact would end holding budget it never returns (dissipated
+when it opens) or be cut where its plan needs more than the budget; the budget rectifies such
+changes of either sign into a loss. So each step R is re-solved to keep Q: the final slip
+p_f = g_ct + R / m_t becomes sign(p_f) sqrt(p_f^2 - 2 d_out R / m_t) (0 where the root is
+imaginary). d_out is measured exactly from one more number per contact, the slip its own last kick
+left (kept in the pair's ``trial`` history slot, which this law does not otherwise use): the slip
+now less that one, less the turning of the tangent under the half-step velocity,
+g . (t_now - t_before) (t_before from r_ij + g dt; the pair's own normal kick has no part on the
+old tangent). In a binary collision d_out = 0 to round-off, so binary collisions are unchanged
+(benchmarks/contact/rt_grid: the same numbers to 1e-15).
 Hence
 
 - an isolated contact is never cut in the limit dt -> 0 (its work reaches W* exactly when
@@ -79,16 +93,20 @@ Hence
   the tangential forces (max(H, 0) is the energy a contact has taken from the slip and may
   return, up to r_t^2 of the approach slip energy; when a contact opens its leftover budget is
   dissipated), and no contact ever does net positive tangential work (W <= 0), in any
-  configuration. Two approximations remain, both of order 1 / (steps per contact): dW counts
-  a contact's own kick, not the cross terms with other kicks on the same disc in the same
-  step; and at a full step velocity Verlet's velocities hold half of the last kick while H is
-  charged for all of it, so E* sampled there carries an offset of up to one kick's work
-  (measured: an undriven elastic rough gas at phi = 0.6 never rises above its start by more
-  than 3.9e-3 and keeps E* within 1.19e-2, ending at -1.02e-2 (a loss: the budget's cuts in
-  contacts that are not binary), where the Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E*
-  never rises between samples; a hand-built three-disc event never rises above its start;
-  ``tests/test_impulse_ratio.py``). ``integrator.energy`` reports max(H, 0) as the
-  tangential part of the elastic energy.
+  configuration (re-solving R changes the plan, not the budget's cap). Two approximations remain,
+  both of order 1 / (steps per contact): dW counts a contact's own kick, not the cross terms with
+  other kicks on the same disc in the same step; and at a full step velocity Verlet's velocities
+  hold half of the last kick while H is charged for all of it, so E* sampled there carries an
+  offset of up to one kick's work. Measured (``benchmarks/contact/elastic_loss.py``: the elastic
+  rough gas of ``tests/test_simulate.py``, r_n = r_t^m = 1, mu = inf, phi = 0.34, 44 collisions
+  per particle, E* split into its parts): the law loses 0.6% of the energy (about 1e-4 of a
+  colliding pair's energy per collision, a binary collision's own loss at these numerics); without
+  the re-solving of R it lost 3.9-4.9%, 3.7% of it budget left behind by the 4% of contacts that
+  are not binary. An undriven elastic rough gas at phi = 0.6 (``tests/test_impulse_ratio.py``)
+  ends within 1.3e-4 of its start (was -1.02e-2) and never rises above it by more than 4.4e-3
+  (the one-kick offset); the Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E* never rises
+  between samples; a hand-built three-disc event never rises above its start.
+  ``integrator.energy`` reports max(H, 0) as the tangential part of the elastic energy.
 
 Tangential, ``tangential_model = "cundall_strack"`` (LAMMPS/DEM codes' spring, kept for
 comparisons): a scalar spring displacement xi along t per contact, started at
@@ -458,8 +476,10 @@ class PairForces(eqx.Module):
             (impulse_ratio).
         budget: work budget H after this step [energy] (impulse_ratio; 0 otherwise).
         overlap: delta = 2a - |r_ij| [length] (<= 0 when apart; exactly 0 for padding).
-        normal_trial: k_n delta + gamma_n g_n before clipping [force] (its sign change locates
-            the end of the force pulse).
+        normal_trial: the pair's second history slot: cundall_strack, k_n delta + gamma_n g_n
+            before clipping [force] (its sign change locates the end of the force pulse);
+            impulse_ratio, the slip its own kick leaves for the next step [velocity] (0 where no
+            rest R is left; module docstring: slip changed from outside).
         new_contact: in contact now, not at the previous step (a collision starts).
     """
 
@@ -551,7 +571,7 @@ def _remaining_normal_impulse(law: ContactLaw, overlap, g_n, f_n, a_c):
 
 
 def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, lam_prev, h_prev,
-                   dt, overlap, g_n, g):
+                   dt, overlap, g_n, g, slip_prev):
     """F_t, R (tangential impulse still to deliver) and H of the impulse_ratio law for one step,
     and the factor its normal force is raised by (module docstring).
 
@@ -601,6 +621,27 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     # whatever g_n0): the history slot holds what is left of it, R
     j_t = lam0 * (1.0 + r_n) * m_eff * g_n0
     rest = jnp.where(new, jnp.where(approach, j_t, 0.0), lam_prev)
+    # slip changed from outside since the last step (another contact on a disc): the slip now less
+    # the one this contact's own last kick left (slip_prev) and less the turning of the tangent under
+    # the half-step velocity, g . (t_now - t_before) (exact: the slip then plus the last kick resolved
+    # on the old tangent, where the pair's own normal kick has no part, plus this term)
+    r_b = r_ij + g_half * dt  # the last step's relative position (the drift is exact)
+    n_b = r_b / jnp.sqrt(jnp.maximum(jnp.sum(r_b * r_b, axis=-1), 1e-300))[..., None]
+    t_b = jnp.stack([-n_b[..., 1], n_b[..., 0]], axis=-1)
+    n_k = r_ij / jnp.sqrt(jnp.maximum(jnp.sum(r_ij * r_ij, axis=-1), 1e-300))[..., None]
+    t_k = jnp.stack([-n_k[..., 1], n_k[..., 0]], axis=-1)
+    turn = jnp.sum(g_half * (t_k - t_b), axis=-1)
+    d_out = g_ct_half - slip_prev - turn
+    # Q = H - (R p + R^2 / (2 m_t)), the budget less the work R will do on the slip p, does not change
+    # under the contact's own kicks (however R is split) and moves by -R d_out under an outside change:
+    # R is re-solved to keep Q, so the contact still ends having done its planned work (an elastic
+    # contact: none) instead of leaving a budget behind or being cut (the final slip p + R / m_t keeps
+    # its side; p_f = 0 where the outside change took more than the plan can give back)
+    p_plan = g_ct_half + rest / m_t
+    p_f = jnp.where(p_plan >= 0, 1.0, -1.0) * jnp.sqrt(jnp.maximum(p_plan**2 - 2.0 * d_out * rest / m_t, 0.0))
+    # (only where d_out is more than round-off: a binary collision keeps its R bit for bit)
+    outside = jnp.abs(d_out) > 1e-9 * (jnp.abs(g_ct_half) + jnp.abs(p_plan))
+    rest = jnp.where(contact & ~new & (rest != 0) & outside, m_t * (p_f - g_ct_half), rest)
     # this step's ratio: what is left over the normal impulse still to come, J_rem (from the
     # oscillator's state, ``_remaining_normal_impulse``) plus half of this sample (velocity Verlet
     # applies it for dt centred on now); a sample that exceeds it is the last and delivers all of R
@@ -638,7 +679,9 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     f_t = s * lam * f_n
     rest = jnp.where(contact, rest - f_t * dt, 0.0)
     h = jnp.where(contact, h - work, 0.0)
-    return f_t, rest, h, boost
+    # the slip this kick leaves for the next step (kept only while there is a rest to re-solve)
+    slip_next = jnp.where(contact & (rest != 0), g_ct_half + f_t * dt / m_t, 0.0)
+    return f_t, rest, h, boost, slip_next
 
 
 def _cundall_strack(law: ContactLaw, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev, trial_prev,
@@ -675,7 +718,7 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
             Verlet), whose contact slip g_ct = g . t + a (w_i + w_j) integrates xi and is the
             slip this step's tangential kick acts on.
         xi_prev, overlap_prev, trial_prev, budget_prev: the pair's tangential history, overlap,
-            unclipped normal force and work budget at the previous step.
+            second history slot (``PairForces.normal_trial``) and work budget at the previous step.
         radius: a; dt: the time step; valid: mask of real (not padding) pairs.
 
     Velocity Verlet applies each force sample for dt in total, so the impulse of a contact is
@@ -712,24 +755,26 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
     if law.no_tangential_force:  # impulse_ratio with J_t* = 0 in every element (ContactLaw): exact zeros
         zeros = jnp.zeros_like(overlap)
         force = -f_n[..., None] * n
-        return PairForces(force=force, torque=zeros, xi=zeros, budget=zeros, overlap=overlap, normal_trial=trial,
+        return PairForces(force=force, torque=zeros, xi=zeros, budget=zeros, overlap=overlap, normal_trial=zeros,
                           new_contact=new)
     if model != "impulse_ratio":
         f_t_cs, xi_cs = _cundall_strack(law, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev,
                                         trial_prev, dt)
     if model != "cundall_strack":
-        f_t_ir, rest, h, boost = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new,
-                                                contact, xi_prev, budget_prev, dt, overlap, g_n, g)
+        f_t_ir, rest, h, boost, slip_next = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half,
+                                                           new, contact, xi_prev, budget_prev, dt, overlap, g_n, g,
+                                                           trial_prev)
     if model == "cundall_strack":
         f_t, xi, budget = f_t_cs, xi_cs, jnp.zeros_like(overlap)
     elif model == "impulse_ratio":
-        f_t, xi, budget, f_n = f_t_ir, rest, h, boost * f_n
+        f_t, xi, budget, f_n, trial = f_t_ir, rest, h, boost * f_n, slip_next
     else:  # MIXED_MODELS: both laws evaluated, one selected per pair
         ratio = law.tangential_model == _IMPULSE_RATIO
         f_t = jnp.where(ratio, f_t_ir, f_t_cs)
         xi = jnp.where(ratio, rest, xi_cs)
         budget = jnp.where(ratio, h, 0.0)
         f_n = jnp.where(ratio, boost * f_n, f_n)
+        trial = jnp.where(ratio, slip_next, trial)
     force = -f_n[..., None] * n + f_t[..., None] * t
     torque = radius * f_t
     return PairForces(force=force, torque=torque, xi=xi, budget=budget, overlap=overlap, normal_trial=trial,
