@@ -308,16 +308,18 @@ def dense():
 def test_dense_elastic_rough_gas_conserves_energy(dense):
     """r_n = 1, r_t^m = 1, mu = inf (an energy-conserving rule), phi = 0.6, ~4 collisions per
     disc: E* never exceeds its start by more than the one-kick offset below (5e-3; measured
-    +3.9e-3), stays within 1.5e-2 of it at every sample and ends closer to it than the
+    +4.4e-3), stays within 1e-2 of it at every sample and ends closer to it than the
     Cundall-Strack law on the same gas, which loses the spring energy left when contacts
-    release (measured: impulse_ratio max |dE*/E| 1.19e-2, end -1.02e-2; cundall_strack end
+    release (measured: impulse_ratio max |dE*/E| 5.1e-3, end +1.3e-4; cundall_strack end
     -2.3e-2; frictionless 3e-4).
 
-    The loss is the work budget's cuts in contacts that are not binary (three discs, a slip
-    changed by a neighbour's contact): seed-dependent, never a gain; on seeds 11-14 of this gas
-    max |dE*/E| is 0.75-1.8e-2 with this law and 0.44-2.0e-2 with the previous one (J_t = lambda
-    J_n, 7.7e-3 on this seed, whose 1e-2 bound this test had), so 1.5e-2 is this seed's value
-    with margin, not a property of the law's accuracy.
+    What is left is not a loss: on seeds 11-14 of this gas max |dE*/E| is 2.0-7.8e-3 and the ends
+    -6.1e-3 to +1.4e-3 (before the law re-solved its rest R against slip changes from other
+    contacts: 0.75-1.8e-2, every end a loss, -1.02e-2 on this seed; the work budget turned those
+    changes into losses). It is the cross terms of kicks that share a disc in one step (dW counts a
+    contact's own kick; contact.py), O(1 / steps per contact) and of both signs, dense here where
+    contacts overlap in time. 1e-2 is the seeds' largest with margin, not a property of the law's
+    accuracy.
     E* at a full step carries an offset of up to one step's tangential work: the budget is
     charged for a whole kick while velocity Verlet's full-step velocities hold half of it; the
     offset is a fraction ~ 1 / steps per contact of a collision's slip energy.
@@ -328,7 +330,7 @@ def test_dense_elastic_rough_gas_conserves_energy(dense):
     rel = np.asarray(e_new) / float(e_new[0]) - 1.0
     assert int(n_coll) > 150  # ~4 collisions per disc (measured 203)
     assert np.max(rel) < 5e-3
-    assert np.max(np.abs(rel)) < 1.5e-2
+    assert np.max(np.abs(rel)) < 1e-2
     assert abs(rel[-1]) < abs(float(e_old[-1] / e_old[0]) - 1.0)
 
 
