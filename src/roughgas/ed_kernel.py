@@ -213,26 +213,31 @@ def _normal_pair(base, counter, zk, zw, zf, zr):
 # ------------------------------------------------------------------------------ cells
 
 
-@njit(inline="always")
-def _cell_insert(head, nxt, prv, c, i):
-    h = head[c]
-    nxt[i] = h
-    prv[i] = -1
-    if h >= 0:
-        prv[h] = i
-    head[c] = i
+# The anchor grid's cells are doubly linked lists of discs in two int32 arrays of N + cells + 1
+# slots: nxt[p] / prv[p] follow disc p, slot N + c stands for cell c (nxt[N + c] is its first
+# disc; the first disc's predecessor is N + c) and the last slot takes the writes meant for the
+# predecessor of no disc (-1). So insertion and removal have no branch: a helper whose array
+# arguments die on one branch only makes numba keep reference counts (atomic increments and
+# calls) on every call of it in the event loop.
 
 
 @njit(inline="always")
-def _cell_remove(head, nxt, prv, c, i):
+def _cell_insert(nxt, prv, h, i):
+    """Disc i becomes the first disc of the cell of slot h (N + cell)."""
+    f = nxt[h]
+    nxt[i] = f
+    prv[i] = h
+    prv[f if f >= 0 else prv.shape[0] - 1] = i
+    nxt[h] = i
+
+
+@njit(inline="always")
+def _cell_remove(nxt, prv, i):
+    """Disc i leaves its cell."""
     a = prv[i]
     b = nxt[i]
-    if a >= 0:
-        nxt[a] = b
-    else:
-        head[c] = b
-    if b >= 0:
-        prv[b] = a
+    nxt[a] = b
+    prv[b if b >= 0 else prv.shape[0] - 1] = a
 
 
 # ------------------------------------------------------------------------------ prediction
@@ -321,7 +326,7 @@ def _anchor_cell(x, y, Ma, aell):
 
 
 @njit(inline="always")
-def _list_neighbours(i, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, both):
+def _list_neighbours(i, anc, nl, nn, anxt, Ma, aell, box, rl2, both):
     """Append to i's list every other disc whose anchor lies within rl of i's (and, ``both``, i
     to theirs); returns False where a list would exceed its room (nl has room + 1 columns, the
     last a spill slot: the caller then rebuilds every list with more room).
@@ -334,6 +339,7 @@ def _list_neighbours(i, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, both):
     cgx, cgy = _anchor_cell(x, y, Ma, aell)
     r = 1 if Ma >= 3 else 0
     room = nl.shape[1] - 1
+    N = anc.shape[0]
     n = nn[i]
     fits = True
     for ox in range(-r, r + 1):
@@ -342,7 +348,7 @@ def _list_neighbours(i, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, both):
         for oy in range(-r, r + 1):
             gy = cgy + oy
             gy = gy + Ma if gy < 0 else (gy - Ma if gy >= Ma else gy)
-            j = ahead[gx * Ma + gy]
+            j = anxt[N + gx * Ma + gy]
             while j >= 0:
                 dx = _nearest_image(x - anc[j, 0], box, half)
                 dy = _nearest_image(y - anc[j, 1], box, half)
@@ -361,7 +367,7 @@ def _list_neighbours(i, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, both):
 
 
 @njit(inline="always")
-def _rebuild(i, pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+def _rebuild(i, pos, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
     """Disc i (moved to the rim of its skin) takes its present position, brought into the box, as
     its anchor; it leaves its old neighbours' lists and joins its new neighbours'. Returns False
     where a list overflowed (``_list_neighbours``)."""
@@ -383,29 +389,27 @@ def _rebuild(i, pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
     anc[i, 0] = x
     anc[i, 1] = y
     gx, gy = _anchor_cell(x, y, Ma, aell)
-    c = gx * Ma + gy
-    if c != acell[i]:
-        _cell_remove(ahead, anxt, aprv, acell[i], i)
-        _cell_insert(ahead, anxt, aprv, c, i)
-        acell[i] = c
-    return _list_neighbours(i, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, True)
+    # i becomes the first disc of its (maybe unchanged) cell: no branch (see the cells above)
+    _cell_remove(anxt, aprv, i)
+    _cell_insert(anxt, aprv, anc.shape[0] + gx * Ma + gy, i)
+    return _list_neighbours(i, anc, nl, nn, anxt, Ma, aell, box, rl2, True)
 
 
 @njit(**_JIT)
-def _build_lists(pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+def _build_lists(pos, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
     """Every disc anchored at its position (all at one time, in the box), the anchor grid and the
     lists built; returns False where a list would exceed its room."""
-    ahead[:] = -1
+    N = pos.shape[0]
+    anxt[N:] = -1
     fits = True
-    for p in range(pos.shape[0]):
+    for p in range(N):
         anc[p, 0] = pos[p, 0]
         anc[p, 1] = pos[p, 1]
         gx, gy = _anchor_cell(pos[p, 0], pos[p, 1], Ma, aell)
-        acell[p] = gx * Ma + gy
-        _cell_insert(ahead, anxt, aprv, acell[p], p)
-    for p in range(pos.shape[0]):
+        _cell_insert(anxt, aprv, N + gx * Ma + gy, p)
+    for p in range(N):
         nn[p] = 0
-        fits &= _list_neighbours(p, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, False)
+        fits &= _list_neighbours(p, anc, nl, nn, anxt, Ma, aell, box, rl2, False)
     return fits
 
 
@@ -430,14 +434,14 @@ def _move_into_box(i, t, pos, vel, tl, box):
 
 
 @njit(**_JIT)
-def _relist_all(t, pos, vel, tl, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+def _relist_all(t, pos, vel, tl, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
     """Every disc moved to t and into the box and anchored there, the lists built, their room
     doubled until they fit; returns the lists (nl itself where it had room)."""
     N = pos.shape[0]
     for p in range(N):
         _move_into_box(p, t, pos, vel, tl, box)
     room = nl.shape[1] - 1
-    while not _build_lists(pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+    while not _build_lists(pos, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
         room *= 2
         nl = np.empty((N, room + 1), np.int32)
     return nl
@@ -481,7 +485,12 @@ def _collide(i, j, nx, ny, vel, w, r_n, rtm, mu, q, a, m):
 
 @njit(inline="always")
 def _collision(i, j, t, pos, vel, w, tl, tlast, count, counts, stats, log, n_log, box, sigma, r_n, rtm, mu, tc, q, a, m):
-    """Discs i and j (predicted to touch at t) collide: the rule with the TC guard, counters, log row n_log."""
+    """Discs i and j (predicted to touch at t) collide: the rule with the TC guard, counters, and
+    log row min(n_log, len(log) - 1) (the last row a scratch row that takes the unlogged ones).
+
+    Straight-line code (counters and the largest overlap by selects, the log always written): an
+    array argument of an inlined helper whose last use sits on one branch makes numba keep
+    reference counts (atomic increments and calls) on every collision."""
     _move(i, t, pos, vel, tl)
     _move(j, t, pos, vel, tl)
     half = 0.5 * box
@@ -491,38 +500,34 @@ def _collision(i, j, t, pos, vel, w, tl, tlast, count, counts, stats, log, n_log
     dy = _nearest_image(dy, box, half)
     dist = math.sqrt(dx * dx + dy * dy)
     overlap = 1.0 - dist / sigma
-    if overlap > stats[0]:
-        stats[0] = overlap
-    if overlap > OVERLAP_TOL:
-        counts[_C_CORR] += 1
+    stats[0] = overlap if overlap > stats[0] else stats[0]
+    counts[_C_CORR] += 1 if overlap > OVERLAP_TOL else 0
     nx = dx / dist
     ny = dy / dist
-    rn_eff = r_n
-    if r_n < 1.0 and (t - tlast[i] < tc or t - tlast[j] < tc):
-        rn_eff = 1.0
-        counts[_C_GUARD] += 1
-    if n_log < log.shape[0]:
-        log[n_log, 0] = i
-        log[n_log, 1] = j
-        log[n_log, 2] = nx
-        log[n_log, 3] = ny
-        log[n_log, 4] = vel[i, 0]
-        log[n_log, 5] = vel[i, 1]
-        log[n_log, 6] = vel[j, 0]
-        log[n_log, 7] = vel[j, 1]
-        log[n_log, 8] = w[i]
-        log[n_log, 9] = w[j]
+    guard = (r_n < 1.0) & ((t - tlast[i] < tc) | (t - tlast[j] < tc))
+    rn_eff = 1.0 if guard else r_n
+    counts[_C_GUARD] += 1 if guard else 0
+    k = min(n_log, log.shape[0] - 1)
+    log[k, 0] = i
+    log[k, 1] = j
+    log[k, 2] = nx
+    log[k, 3] = ny
+    log[k, 4] = vel[i, 0]
+    log[k, 5] = vel[i, 1]
+    log[k, 6] = vel[j, 0]
+    log[k, 7] = vel[j, 1]
+    log[k, 8] = w[i]
+    log[k, 9] = w[j]
     _collide(i, j, nx, ny, vel, w, rn_eff, rtm, mu, q, a, m)
-    if n_log < log.shape[0]:
-        log[n_log, 10] = vel[i, 0]
-        log[n_log, 11] = vel[i, 1]
-        log[n_log, 12] = vel[j, 0]
-        log[n_log, 13] = vel[j, 1]
-        log[n_log, 14] = w[i]
-        log[n_log, 15] = w[j]
-        log[n_log, 16] = rn_eff
-        log[n_log, 17] = t
-        log[n_log, 18] = overlap
+    log[k, 10] = vel[i, 0]
+    log[k, 11] = vel[i, 1]
+    log[k, 12] = vel[j, 0]
+    log[k, 13] = vel[j, 1]
+    log[k, 14] = w[i]
+    log[k, 15] = w[j]
+    log[k, 16] = rn_eff
+    log[k, 17] = t
+    log[k, 18] = overlap
     tlast[i] = t
     tlast[j] = t
     count[i] += 1
@@ -627,13 +632,10 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
     for p in range(N):
         tlast[p] = -age[p]
     anc = np.empty((N, 2))
-    acell = np.empty(N, np.int32)
-    ahead = np.full(Ma * Ma, -1, np.int32)
-    anxt = np.empty(N, np.int32)
-    aprv = np.empty(N, np.int32)
+    anxt = np.empty(N + Ma * Ma + 1, np.int32)  # the anchor grid's linked lists (see the cells)
+    aprv = np.empty(N + Ma * Ma + 1, np.int32)
     nn = np.zeros(N, np.int32)
-    nl = _relist_all(0.0, pos, vel, tl, anc, acell, np.empty((N, cap + 1), np.int32), nn, ahead, anxt, aprv, Ma,
-                     aell, box, rl2)
+    nl = _relist_all(0.0, pos, vel, tl, anc, np.empty((N, cap + 1), np.int32), nn, anxt, aprv, Ma, aell, box, rl2)
     count = np.zeros(N, np.int32)
     ev_time = np.empty(N)
     ev_kind = np.empty(N, np.int8)
@@ -653,7 +655,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
     if not kicks_on:
         next_kick = math.inf
     n_log = 0
-    cap_log = log.shape[0]
+    cap_log = log.shape[0] - 1  # the last row: scratch (``_collision``)
     on = prof.shape[0] > 0
     c0 = np.int64(0)
     c1 = np.int64(0)
@@ -766,14 +768,14 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                 _move(i, t, pos, vel, tl)
                 counts[_C_LIST] += 1
                 ptype = _P_LIST
-                if _rebuild(i, pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+                if _rebuild(i, pos, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
                     p1 = i
                 else:
                     # a list would overflow (not seen at the default room): every disc re-anchored,
                     # every list anew with twice the room (a room the lists just outgrew would
                     # fit the fresh anchors and overflow again)
-                    nl = _relist_all(t, pos, vel, tl, anc, acell, np.empty((N, 2 * (nl.shape[1] - 1) + 1), np.int32),
-                                     nn, ahead, anxt, aprv, Ma, aell, box, rl2)
+                    nl = _relist_all(t, pos, vel, tl, anc, np.empty((N, 2 * (nl.shape[1] - 1) + 1), np.int32), nn, anxt,
+                                     aprv, Ma, aell, box, rl2)
                     _predict_all(t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box,
                                  sig2, s2)
                     _heapify(heap, hkey, hpos, ev_time)
@@ -917,8 +919,9 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     N = pos.shape[0]
     K = len(targets)
     out = {"T_tr": np.empty(K), "T_rot": np.empty(K), "T_tr_local": np.empty(K), "collisions": np.empty(K, np.int64)}
-    if log is None:
-        log = np.zeros((0, LOG_COLUMNS))
+    # the kernel's log has one more row, a scratch row that takes the collisions not logged
+    cap = 0 if log is None else len(log)
+    klog = np.zeros((cap + 1, LOG_COLUMNS))
     if profile is None:
         profile = np.zeros((0, 2), np.int64)
     s = skin_radius(N, box, sigma) if skin is None else float(skin)
@@ -940,8 +943,10 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
                            float(mass), float(q), float(r_n), float(rtm), float(mu), float(tc), float(xi0),
                            float(kick_rate), int(kick_mode), float(kick_dt), np.uint64(base), np.uint64(counter),
                            float(next_kick), int(local_cells), counts, stats, out["T_tr"], out["T_rot"],
-                           out["T_tr_local"], out["collisions"], log, profile, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
+                           out["T_tr_local"], out["collisions"], klog, profile, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
     pos[order], vel[order], w[order], age[order] = ps, vs, ws, ags
-    n_log = min(int(counts[0]) - n0, len(log))
-    log[:n_log, 0:2] = order[log[:n_log, 0:2].astype(np.int64)]
+    n_log = min(int(counts[0]) - n0, cap)
+    if n_log > 0:
+        log[:n_log] = klog[:n_log]
+        log[:n_log, 0:2] = order[klog[:n_log, 0:2].astype(np.int64)]
     return out, int(counter), float(nk)
