@@ -294,13 +294,15 @@ def ed_speed(variant: str, stat: str = "median") -> float:
 
 def ed_split(kernel: str = "after") -> tuple:
     """Shares of the profiled cycles (benchmarks/ed/profile.json): collisions, kicks, list rebuilds, stale
-    events without their heap updates (2, 2, 1, 1 each), then all heap updates, then the samples."""
+    events without their event-queue updates (2, 2, 1, 1 each), then all queue updates (the calendar's,
+    or the heap's of older kernels), then the samples."""
     p = load_json("benchmarks/ed/profile.json")["profiled_runs"][kernel]["profile"]
     kinds = {"collisions": 2, "kicks": 2, "list_rebuilds": 1, "stale_events": 1}
     total = sum(p[k]["cycles"] for k in (*kinds, "samples"))
-    per_update = p["heap_updates"]["cycles"] / p["heap_updates"]["events"]
+    q = p["calendar_updates"] if "calendar_updates" in p else p["heap_updates"]
+    per_update = q["cycles"] / q["events"]
     own = [(p[k]["cycles"] - n * per_update * p[k]["events"]) / total for k, n in kinds.items()]
-    return (*own, p["heap_updates"]["cycles"] / total, p["samples"]["cycles"] / total)
+    return (*own, q["cycles"] / total, p["samples"]["cycles"] / total)
 
 
 def ed_driving_events(mode: str) -> tuple:

@@ -8,8 +8,8 @@ same ``--time`` time units in turn (``--repeats`` alternations), each timed by t
 time (``time.thread_time``: the host is shared) with the event counts and a checksum of the
 final positions (the same trajectory gives the same sum). Each kernel that has the profile
 (``PROFILE_NAMES``) runs once more with it on: the time-stamp counter read around every event
-gives cycles per event type (pop to the last heap update, the predictions included), of the
-heap updates alone, and of the samples; shares are of those cycles, ns per event converts them
+gives cycles per event type (pop to the last calendar or heap update, the predictions
+included), of those updates alone, and of the samples; shares are of those cycles, ns per event converts them
 at the run's cycles per CPU second (cycles count wall time: when the thread is descheduled
 they run on, so on a loaded host the shares are the reliable part).
 
@@ -81,7 +81,7 @@ def run(kern, plan, st, duration, profile=False, kicks=None, **extra):
 def split(r):
     """Shares of the profiled cycles and ns per event (at the profiled run's cycles per CPU second)."""
     p = r["profile"]
-    total = sum(v["cycles"] for n, v in p.items() if n != "heap_updates")
+    total = sum(v["cycles"] for n, v in p.items() if n not in ("heap_updates", "calendar_updates"))
     hz = total / r["cpu_s"]
     return {n: {"share": p[n]["cycles"] / total, "ns_per_event": 1e9 * p[n]["cycles"] / hz / max(p[n]["events"], 1),
                 "events": p[n]["events"]} for n in p} | {"cycles_per_cpu_s": hz}

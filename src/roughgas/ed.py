@@ -297,7 +297,7 @@ class EventDriven:
             counts = {k: int(v) for k, v in zip(K.COUNT_NAMES, st.counts[b])}
             xi0 = s.driving.xi0
             out.append({
-                "engine": "ed", "method": "event-driven hard discs (neighbour lists with skins, 4-ary heap, pair kicks at Poisson times)",
+                "engine": "ed", "method": "event-driven hard discs (neighbour lists with skins, calendar of time buckets, pair kicks at Poisson times)",
                 "seed": s.protocol.seed, "N": N, "compile_s": st.compile_s, "collisions_per_s": rate,
                 "events_per_s": st.timed_events / st.run_wall if st.run_wall > 0 else float("nan"),
                 "tc_mean_free_times": plan.tc_mft, "tc": float(plan.tc[b]), "kicks_per_mean_free_time": plan.kicks_mft,

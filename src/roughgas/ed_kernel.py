@@ -21,10 +21,10 @@ Events. Each disc i has exactly one pending event, the earliest of
     overlapping, approaching pair (r^2 < sigma^2 from round-off) gets t = 0: it collides now);
   * the rim of its skin, |r_i - a_i| = s (``skin_radius``: SKIN mean spacings, 0.61 sigma at
     phi = 0.34), where it is re-anchored (a list rebuild).
-The pending events sit in an indexed 4-ary min-heap over the discs, keys stored in the heap
-(O(log N) per update).
-Software prefetches fetch the data of the likely next events (the next kick's two discs, the
-heap root's children) while the present one runs; they change no result.
+The pending events sit in a calendar of time buckets (Paul, J. Comput. Phys. 221, 615 (2007)):
+O(1) per update, the next event the earliest of the first non-empty bucket.
+Software prefetches fetch the data of the next kick's two discs while the events before it
+run; they change no result.
 Positions are lazy: disc i stores r_i at its own time t_i; r_i(t) = r_i + v_i (t - t_i).
 Every collision and kick bumps the disc's event counter; a predicted collision records the
 partner's counter and is discarded as stale (and its disc re-predicted) when that changed.
@@ -87,10 +87,10 @@ COUNT_NAMES = ("collisions", "list_rebuilds", "kicks", "stale_events", "guarded_
 _C_COLL, _C_LIST, _C_KICK, _C_STALE, _C_GUARD, _C_CORR, _C_PRED, _C_REBUILD = range(8)
 
 #: rows of the optional profile (``advance(profile=...)``, int64 (len, 2): cycles, events): the
-#: time of each event type from its pop to its last heap update (predictions included), the
-#: heap updates alone (a part of the four before), and the samples at the targets
-PROFILE_NAMES = ("collisions", "kicks", "list_rebuilds", "stale_events", "heap_updates", "samples")
-_P_COLL, _P_KICK, _P_LIST, _P_STALE, _P_HEAP, _P_SAMPLE = range(6)
+#: time of each event type from its pop to its last calendar update (predictions included), the
+#: calendar updates alone (a part of the four before), and the samples at the targets
+PROFILE_NAMES = ("collisions", "kicks", "list_rebuilds", "stale_events", "calendar_updates", "samples")
+_P_COLL, _P_KICK, _P_LIST, _P_STALE, _P_CAL, _P_SAMPLE = range(6)
 
 #: columns of the optional collision log: i, j, n_x, n_y, v_i (2), v_j (2), w_i, w_j before,
 #: v_i (2), v_j (2), w_i, w_j after, r_n used
@@ -123,83 +123,6 @@ def _prefetch(typingctx, arr, i, j):
         builder.call(fn, [i8p, ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
         return context.get_dummy_value()
     return types.void(arr, i, j), codegen
-
-
-# ------------------------------------------------------------------------------ indexed heap
-
-
-# A 4-ary min-heap over the discs, each node holding its key beside the disc's index (hkey[p] =
-# key[heap[p]]): a sift compares keys in the heap's own array (the four children share one cache
-# line) instead of reading key[] at random, and is ~log4 N = 6.7 levels deep at N = 11025
-# instead of 13. hpos[i] is disc i's node.
-
-
-@njit(inline="always")
-def _place(heap, hkey, hpos, p, i, ki):
-    """Put disc i with key ki at node p."""
-    heap[p] = i
-    hkey[p] = ki
-    hpos[i] = p
-
-
-@njit(inline="always")
-def _sift_up(heap, hkey, hpos, p, i, ki):
-    """Place disc i with key ki at node p or above it."""
-    while p > 0:
-        parent = (p - 1) >> 2
-        if hkey[parent] <= ki:
-            break
-        j = heap[parent]
-        heap[p] = j
-        hkey[p] = hkey[parent]
-        hpos[j] = p
-        p = parent
-    _place(heap, hkey, hpos, p, i, ki)
-
-
-@njit(inline="always")
-def _sift_down(heap, hkey, hpos, p, i, ki):
-    """Place disc i with key ki at node p or below it."""
-    n = heap.shape[0]
-    while True:
-        c = 4 * p + 1
-        if c >= n:
-            break
-        e = min(c + 4, n)
-        best = c
-        kb = hkey[c]
-        for d in range(c + 1, e):
-            if hkey[d] < kb:
-                kb = hkey[d]
-                best = d
-        if kb >= ki:
-            break
-        j = heap[best]
-        heap[p] = j
-        hkey[p] = kb
-        hpos[j] = p
-        p = best
-    _place(heap, hkey, hpos, p, i, ki)
-
-
-@njit(inline="always")
-def _heap_update(heap, hkey, hpos, key, i):
-    """Restore the heap after key[i] changed (either direction)."""
-    p = hpos[i]
-    ki = key[i]
-    if p > 0 and ki < hkey[(p - 1) >> 2]:
-        _sift_up(heap, hkey, hpos, p, i, ki)
-    else:
-        _sift_down(heap, hkey, hpos, p, i, ki)
-
-
-@njit(inline="always")
-def _heapify(heap, hkey, hpos, key):
-    n = heap.shape[0]
-    for i in range(n):
-        _place(heap, hkey, hpos, i, i, key[i])
-    for p in range((n - 2) // 4, -1, -1):
-        _sift_down(heap, hkey, hpos, p, heap[p], hkey[p])
 
 
 @njit(**_JIT)
@@ -238,6 +161,102 @@ def _cell_remove(nxt, prv, i):
     b = nxt[i]
     nxt[a] = b
     prv[b if b >= 0 else prv.shape[0] - 1] = a
+
+
+# ------------------------------------------------------------------------------ event calendar
+
+
+# A calendar of time buckets (Paul, J. Comput. Phys. 221, 615 (2007)) holding each disc's one
+# pending event: bucket b covers times [b w, (b + 1) w). The nb buckets of the present lap (nb a
+# power of two) are the slots b & (nb - 1) of a ring, each an unsorted doubly linked list; events
+# beyond the lap wait in an overflow list, sorted into the ring when the next lap starts. An
+# update is O(1) (unlink, link at the head of its bucket); the next event is the earliest of the
+# first non-empty bucket (~1-2 events at the width chosen). An event earlier than the present
+# bucket (the clock moved past empty buckets to a kick or a sample) joins the present bucket.
+# The lists live in two int32 arrays of N + nb + 2 slots: slot N + s stands for bucket s (N + nb:
+# the overflow; its successor is the bucket's first disc, the first disc's predecessor is the
+# slot) and the last slot takes the writes meant for the predecessor of no disc (-1), so linking
+# and unlinking have no branch (see the cells). cal (int64): [present bucket, first bucket of the
+# next lap].
+
+
+@njit(inline="always")
+def _cal_slot(te, cal, inv_w, N, nb):
+    """The list slot of an event at te: its bucket's in this lap, else the overflow's."""
+    b = max(np.int64(min(te * inv_w, 4e18)), cal[0])
+    return N + (b & (nb - 1)) if b < cal[1] else N + nb
+
+
+@njit(inline="always")
+def _cal_put(cnx, cpv, cal, inv_w, key, N, nb, i):
+    """Disc i's event (at key[i]) into its bucket (after an unlink, or when building)."""
+    h = _cal_slot(key[i], cal, inv_w, N, nb)
+    _cell_insert(cnx, cpv, h, i)
+
+
+@njit(inline="always")
+def _cal_update(cnx, cpv, cal, inv_w, key, N, nb, i):
+    """Disc i's event moved to key[i]."""
+    _cell_remove(cnx, cpv, i)
+    _cal_put(cnx, cpv, cal, inv_w, key, N, nb, i)
+
+
+@njit(**_JIT)
+def _cal_build(cnx, cpv, cal, inv_w, key, t):
+    """Every disc's event in the calendar; the present bucket that of time t."""
+    N = key.shape[0]
+    nb = cnx.shape[0] - N - 2
+    cnx[N:] = -1
+    cal[0] = np.int64(t * inv_w)
+    cal[1] = (cal[0] // nb + 1) * nb
+    for i in range(N):
+        _cal_put(cnx, cpv, cal, inv_w, key, N, nb, i)
+
+
+@njit(**_JIT)
+def _cal_new_lap(cnx, cpv, cal, inv_w, key):
+    """The next lap (the ring is empty): the overflow's events of it go to their buckets; where
+    none is that early, the lap of the earliest one. Returns False where every event is at t = inf."""
+    N = key.shape[0]
+    nb = cnx.shape[0] - N - 2
+    cal[0] = cal[1]
+    cal[1] += nb
+    while True:
+        moved = 0
+        tmin = math.inf
+        j = cnx[N + nb]
+        while j >= 0:
+            jn = cnx[j]
+            tmin = min(tmin, key[j])
+            if _cal_slot(key[j], cal, inv_w, N, nb) != N + nb:
+                _cal_update(cnx, cpv, cal, inv_w, key, N, nb, j)
+                moved += 1
+            j = jn
+        if moved > 0 or not tmin < math.inf:
+            return moved > 0
+        cal[0] = np.int64(tmin * inv_w)
+        cal[1] = (cal[0] // nb + 1) * nb
+
+
+@njit(inline="always")
+def _cal_first(cnx, cal, key, N, nb):
+    """(disc, time, True) of the earliest pending event, the present bucket moved on past empty
+    ones; (0, inf, False) where the ring is empty up to the lap's end (``_cal_new_lap`` next).
+    No call inside: an inlined helper that calls out keeps reference counts (see the cells)."""
+    while cnx[N + (cal[0] & (nb - 1))] < 0 and cal[0] + 1 < cal[1]:
+        cal[0] += 1
+    i = cnx[N + (cal[0] & (nb - 1))]
+    found = i >= 0
+    i = max(i, 0)
+    best = key[i] if found else math.inf
+    j = cnx[i] if found else -1
+    while j >= 0:
+        kj = key[j]
+        take = kj < best
+        best = kj if take else best
+        i = j if take else i
+        j = cnx[j]
+    return i, best, found
 
 
 # ------------------------------------------------------------------------------ prediction
@@ -641,16 +660,27 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
     ev_kind = np.empty(N, np.int8)
     col_partner = np.full(N, -1, np.int32)
     col_pcount = np.zeros(N, np.int32)
-    heap = np.empty(N, np.int32)
-    hkey = np.empty(N)
-    hpos = np.empty(N, np.int32)
+    nb = 1 << max(int(math.ceil(math.log2(N))), 4)  # calendar buckets: ~1 per disc
+    cnx = np.empty(N + nb + 2, np.int32)
+    cpv = np.empty(N + nb + 2, np.int32)
+    cal = np.zeros(2, np.int64)
     cnt = np.empty(lc * lc)
     us = np.empty((lc * lc, 2))
     cell_of = np.empty(N, np.int32)
     zbuf = np.empty((N, 2))
     _predict_all(0.0, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box, sig2, s2)
     counts[_C_PRED] += N
-    _heapify(heap, hkey, hpos, ev_time)
+    # bucket width: a lap of nb buckets spans twice the mean time to the discs' next events (~1
+    # pending event per bucket near the present, most events within the lap)
+    horizon = 0.0
+    nf = 0
+    for p in range(N):
+        finite = math.isfinite(ev_time[p])
+        horizon += ev_time[p] if finite else 0.0
+        nf += 1 if finite else 0
+    horizon = horizon / nf if horizon > 0.0 else 1.0
+    inv_w = nb / (2.0 * horizon)
+    _cal_build(cnx, cpv, cal, inv_w, ev_time, 0.0)
     kicks_on = xi0 > 0.0 and (kick_rate > 0.0 or kick_mode == 1)
     if not kicks_on:
         next_kick = math.inf
@@ -666,16 +696,12 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
         while True:
             if on:
                 c0 = _cycles()
-            i = heap[0]
-            te = hkey[0]
-            # the next event's disc is most likely one of the root's children: fetch their rows and
-            # lists while this event runs (no result changes; benchmarks/ed/lists_prototypes.md)
-            for c in range(1, min(5, N)):
-                dq = np.int64(heap[c])
-                _prefetch(rows, dq, 0)
-                _prefetch(rows, dq, 4)
-                _prefetch(nl, dq, 0)
-                _prefetch(col_partner, dq, 0)
+            i, te, found = _cal_first(cnx, cal, ev_time, N, nb)
+            while not found:
+                if _cal_new_lap(cnx, cpv, cal, inv_w, ev_time):
+                    i, te, found = _cal_first(cnx, cal, ev_time, N, nb)
+                else:
+                    i, te, found = 0, math.inf, True  # no event before t = inf
             p1 = -1
             p2 = -1
             if next_kick <= te and next_kick < t_target:
@@ -707,7 +733,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                     counts[_C_KICK] += 1
                     ptype = _P_KICK
                     # the next kick's pair is known now (the stream's next word): fetch its discs'
-                    # rows, lists and heap slots while the events before it run
+                    # rows, lists and calendar links while the events before it run
                     z2 = _word(base, counter)
                     qi = np.int64(((z2 >> np.uint64(32)) * np.uint64(N)) >> np.uint64(32))
                     qj = np.int64(((z2 & np.uint64(0xFFFFFFFF)) * np.uint64(N - 1)) >> np.uint64(32))
@@ -717,7 +743,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                         _prefetch(rows, dq, 4)
                         _prefetch(nl, dq, 0)
                         _prefetch(nn, dq, 0)
-                        _prefetch(hpos, dq, 0)
+                        _prefetch(cpv, dq, 0)
                         _prefetch(count, dq, 0)
                         _prefetch(anc, dq, 0)
                 else:
@@ -739,7 +765,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                         vel[p, 1] += amp * (zbuf[p, 1] - my)
                         count[p] += 1
                     _predict_all(t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box, sig2, s2)
-                    _heapify(heap, hkey, hpos, ev_time)
+                    _cal_build(cnx, cpv, cal, inv_w, ev_time, t)
                     counts[_C_PRED] += N
                     counts[_C_REBUILD] += 1
                     counts[_C_KICK] += N
@@ -778,7 +804,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                                      aprv, Ma, aell, box, rl2)
                     _predict_all(t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box,
                                  sig2, s2)
-                    _heapify(heap, hkey, hpos, ev_time)
+                    _cal_build(cnx, cpv, cal, inv_w, ev_time, t)
                     counts[_C_PRED] += N
                     counts[_C_REBUILD] += 1
             # the discs whose trajectories (or lists) changed predict their next events
@@ -788,11 +814,11 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                     _predict(d, t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box, sig2, s2)
                     if on:
                         c1 = _cycles()
-                    _heap_update(heap, hkey, hpos, ev_time, d)
+                    _cal_update(cnx, cpv, cal, inv_w, ev_time, N, nb, d)
                     counts[_C_PRED] += 1
                     if on:
-                        prof[_P_HEAP, 0] += _cycles() - c1
-                        prof[_P_HEAP, 1] += 1
+                        prof[_P_CAL, 0] += _cycles() - c1
+                        prof[_P_CAL, 1] += 1
             if on:
                 prof[ptype, 0] += _cycles() - c0
                 prof[ptype, 1] += 1
