@@ -33,6 +33,7 @@ import csv
 import functools
 import json
 import re
+import statistics
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -292,6 +293,13 @@ def ed_speed(variant: str, stat: str = "median") -> float:
     return {"min": min, "max": max}[stat](r["collisions_per_cpu_s"] for r in d["runs"][variant])
 
 
+def ed_round_ratio(variant: str) -> float:
+    """Median over the rounds of benchmarks/ed/profile.json of the CPU time of kernel ``variant`` over
+    this tree's ("after") in the same round."""
+    r = load_json("benchmarks/ed/profile.json")["runs"]
+    return statistics.median(a["cpu_s"] / b["cpu_s"] for a, b in zip(r[variant], r["after"]))
+
+
 def ed_split(kernel: str = "after") -> tuple:
     """Shares of the profiled cycles (benchmarks/ed/profile.json): collisions, kicks, list rebuilds, stale
     events without their event-queue updates (2, 2, 1, 1 each), then all queue updates (the calendar's,
@@ -541,12 +549,15 @@ NUMBERS = [
            lambda: (1 - ed_enskog(0.34)["ratio"], ed_enskog(0.34)["count_error"],
                     ed_enskog(0.05)["ratio"] - 1, ed_enskog(0.05)["count_error"]), pct(2)),
     Number("Event-driven hard discs", "{} collisions per CPU second (median; {}-{}), {}x the cell kernel it replaced "
-                                      "(98536a9: cells of sigma with crossing events) in the same process; time split "
-                                      "collisions {}%, kicks {}%, list rebuilds {}%, stale events {}%, heap {}%, samples {}%; {} with "
-                                      "ed_kicks = 0.25",
+                                      "(98536a9: cells of sigma with crossing events) in the same process and {}x the kernel of\n"
+                                      "d2aac41",
            lambda: (ed_speed("after"), ed_speed("after", "min"), ed_speed("after", "max"),
-                    ed_speed("after") / ed_speed("before"), *ed_split(), ed_speed("after, ed_kicks 0.25")),
-           (sci(2), sci(2), sci(2), ".2f", pct(0), pct(0), pct(0), pct(0), pct(0), pct(0), sci(2))),
+                    ed_speed("after") / ed_speed("before"), ed_round_ratio("d2aac41")),
+           (sci(2), sci(2), sci(2), ".2f", ".2f")),
+    Number("Event-driven hard discs", "time split collisions {}%,\nkicks {}%, list rebuilds {}%, stale events {}%, "
+                                      "calendar {}%, samples {}%; {} with ed_kicks = 0.25",
+           lambda: (*ed_split(), ed_speed("after, ed_kicks 0.25")),
+           (pct(0), pct(0), pct(0), pct(0), pct(0), pct(0), sci(2))),
     Number("Event-driven hard discs", "(benchmarks/ed/profile.json, N = 11025, driven, one thread,\nthis host at load {}-{};",
            lambda: (min(r["load1"] for v in load_json("benchmarks/ed/profile.json")["runs"].values() for r in v),
                     max(r["load1"] for v in load_json("benchmarks/ed/profile.json")["runs"].values() for r in v)), ".1f"),
