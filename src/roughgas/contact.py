@@ -178,14 +178,13 @@ BUDGET_SLACK = 0.1
 #: the tests measured no difference from braking fully (the known cross-term limitation of the
 #: module docstring is not cured by it).
 BRAKE_FRACTION = 0.25
-#: impulse_ratio: the normal force of a sliding contact may be raised by at most NORMAL_BOOST (1 - r_n)
-#: of itself to deliver the rule's Coulomb impulse (module docstring). A binary contact needs a few
-#: percent at grazing incidence (its pulse falls 2-4% short at r_n = 0.5, 85 deg). The extra normal
-#: impulse, at most B (1 - r_n)(1 + r_n) m_eff g_n0 (B = NORMAL_BOOST), acting on a pair receding at
-#: most at r_n g_n0 adds at most B (1 - r_n^2) r_n m_eff g_n0^2 = 2 B r_n of the dashpot's loss
-#: (1 - r_n^2) m_eff g_n0^2 / 2: with B = 0.5 a boosted binary contact still dissipates, and the boost
-#: vanishes with the dissipation (r_n = 1).
-NORMAL_BOOST = 0.5
+#: impulse_ratio: R is divided over (1 - DELIVERY_MARGIN) of the normal impulse still to come, so it is
+#: delivered slightly ahead of the normal pulse (the last samples deliver what is left). Where the
+#: Coulomb cap binds (|J_t*| = mu J_n*: lambda = +-mu at touch) exact proportional delivery lost
+#: impulse to every step's fluctuation of the predicted J_rem above the time-stepped one (clipped at
+#: mu, never recovered: slip error 0.018 at mu = 0.5, 35 deg); with the margin the cap binds
+#: throughout, J_t = mu J_n step by step (measured 0.010; 0.05 gave the same, 0.02 0.015).
+DELIVERY_MARGIN = 0.1
 
 #: Smallest normal restitution accepted: r_n -> 0 needs infinite damping (zeta ~ 1 / (2 sqrt(r_n))).
 MIN_NORMAL_RESTITUTION = 1e-3
@@ -472,97 +471,71 @@ class PairForces(eqx.Module):
     new_contact: jnp.ndarray
 
 
-def _apse_time(law: ContactLaw):
-    """t_f / 2 = Theta(zeta) / (2 w0): time from first touch to the largest overlap [time] (traced).
-
-    (For zeta < 1, delta(t) ~ exp(-beta t) sin(w_d t) peaks at tan(w_d t) = w_d / beta, i.e. at
-    half the force pulse; for zeta >= 1 the same expression is used as an estimate.)
-    """
-    m_eff = 0.5 * law.mass
-    w0 = jnp.sqrt(law.normal_stiffness / m_eff)
-    zeta = law.normal_damping / (2.0 * m_eff * w0)
-    u = 1.0 - zeta**2
-    under = u > 1e-12
-    over = u < -1e-12
-    s = jnp.sqrt(jnp.where(under, u, 1.0))
-    so = jnp.sqrt(jnp.where(over, -u, 1.0))
-    theta = jnp.where(
-        under,
-        2.0 * jnp.arctan2(s, zeta) / s,
-        jnp.where(over, 2.0 * jnp.arctanh(jnp.minimum(so / jnp.where(over, zeta, 2.0), 1.0 - 1e-16)) / so, 2.0),
-    )
-    return 0.5 * theta / w0
-
-
-def _remaining_normal_impulse(law: ContactLaw, overlap, g_n, f_n, a_c):
+def _remaining_normal_impulse(law: ContactLaw, overlap, g_n, f_n):
     """Normal impulse the clipped spring-dashpot still delivers from (delta, delta' = g_n) [impulse].
 
-    The pair's radial motion m_eff delta'' = -k_n delta - gamma_n delta' - m_eff a_c, with
-    a_c = g_t^2 / |r| the centrifugal acceleration of the orbiting pair (held at its present
-    value: it shortens grazing pulses), runs until F_n = k_n delta + gamma_n delta' = 0, at s_e
-    from now; the impulse is m_eff (g_n - delta'(s_e)) - m_eff a_c s_e. With y = delta + a_c / w0^2
-    the motion is the free oscillator: w0^2 = k_n / m_eff, beta = gamma_n / (2 m_eff),
-    y(s) = exp(-beta s) (y0 c(s) + (g_n + beta y0) e(s)), y'(s) = exp(-beta s) (g_n c(s) -
-    (beta g_n + w0^2 y0) e(s)), where c = cos(w s), e = sin(w s) / w with w^2 = w0^2 - beta^2
-    (cosh, sinh for w^2 < 0; 1, s at w = 0), and F_n / m_eff = w0^2 y + 2 beta y' - a_c. s_e: the
-    root without a_c (closed form: e / c = -T / S below) and two Newton steps. From first touch
-    at a_c = 0 it gives (1 + r_n) m_eff v0. 0 where F_n = 0.
+    The radial motion of an impulse_ratio contact is the free damped oscillator
+    m_eff delta'' = -k_n delta - gamma_n delta' (the co-rotation force cancels the orbiting pair's
+    centrifugal acceleration, ``_co_rotation_force``), which runs until F_n = k_n delta + gamma_n delta' = 0,
+    at s_e from now; the impulse is m_eff (g_n - delta'(s_e)). With w0^2 = k_n / m_eff,
+    beta = gamma_n / (2 m_eff), w^2 = w0^2 - beta^2, c = cos(w s), e = sin(w s) / w (cosh, sinh for
+    w^2 < 0; 1, s at w = 0): delta'(s) = exp(-beta s) (g_n c - (beta g_n + w0^2 delta) e), and
+    F_n(s) / m_eff = exp(-beta s) (T c + S e) with T = w0^2 delta + 2 beta g_n,
+    S = (w0^2 - 2 beta^2) g_n - beta w0^2 delta, so s_e solves e / c = -T / S in closed form. From
+    first touch (delta = 0, g_n = v0) it gives (1 + r_n) m_eff v0. 0 where F_n = 0.
     """
     m_eff = 0.5 * law.mass
     w0sq = law.normal_stiffness / m_eff
     beta = law.normal_damping / (2.0 * m_eff)
     wsq = w0sq - beta**2
-    y0 = overlap + a_c / w0sq
-    tt = w0sq * y0 + 2.0 * beta * g_n
-    ss = (w0sq - 2.0 * beta**2) * g_n - beta * w0sq * y0
+    tt = w0sq * overlap + 2.0 * beta * g_n
+    ss = (w0sq - 2.0 * beta**2) * g_n - beta * w0sq * overlap
     scale = 1e-9 * w0sq
     under = wsq > scale
     over = wsq < -scale
     w = jnp.sqrt(jnp.where(under, wsq, 1.0))
     kap = jnp.sqrt(jnp.where(over, -wsq, 1.0))
-
-    def ce(t):
-        c = jnp.where(under, jnp.cos(w * t), jnp.where(over, jnp.cosh(kap * t), 1.0))
-        e = jnp.where(under, jnp.sin(w * t) / w, jnp.where(over, jnp.sinh(kap * t) / kap, t))
-        return c, e
-
-    def motion(t):
-        c, e = ce(t)
-        k = jnp.exp(-beta * t)
-        y = k * (y0 * c + (g_n + beta * y0) * e)
-        yd = k * (g_n * c - (beta * g_n + w0sq * y0) * e)
-        return y, yd
-
     # underdamped: w s = atan2(T w, -S), in (0, pi) while T > 0
     s_u = jnp.arctan2(tt * w, -ss) / w
     # overdamped: tanh(kappa s) / kappa = -T / S (S < 0 once T > 0 along the slow mode)
     x = jnp.where(ss < 0, -tt * kap / jnp.where(ss < 0, ss, -1.0), 1.0)
     s_o = jnp.arctanh(jnp.clip(x, 0.0, 1.0 - 1e-15)) / kap
     s_c = jnp.where(ss < 0, -tt / jnp.where(ss < 0, ss, -1.0), 0.0)
-    s0 = jnp.where(under, s_u, jnp.where(over, s_o, s_c))
-    s_e = s0
-    for _ in range(2):
-        y, yd = motion(s_e)
-        f = w0sq * y + 2.0 * beta * yd - a_c
-        df = (w0sq - 4.0 * beta**2) * yd - 2.0 * beta * w0sq * y
-        s_e = jnp.clip(s_e - f / jnp.where(df < 0, df, -1.0), 0.0, s0)
-    _, v_end = motion(s_e)
-    return jnp.where(f_n > 0, jnp.maximum(m_eff * (g_n - v_end - a_c * s_e), 0.0), 0.0)
+    s_e = jnp.where(under, s_u, jnp.where(over, s_o, s_c))
+    c = jnp.where(under, jnp.cos(w * s_e), jnp.where(over, jnp.cosh(kap * s_e), 1.0))
+    e = jnp.where(under, jnp.sin(w * s_e) / w, jnp.where(over, jnp.sinh(kap * s_e) / kap, s_e))
+    v_end = jnp.exp(-beta * s_e) * (g_n * c - (beta * g_n + w0sq * overlap) * e)
+    return jnp.where(f_n > 0, jnp.maximum(m_eff * (g_n - v_end), 0.0), 0.0)
+
+
+def _co_rotation_force(law: ContactLaw, g_t, g_n, dist, overlap, weight, contact, dt):
+    """The impulse_ratio contact's co-rotation force on i, (along n, along t) [force] (module docstring).
+
+    On the relative coordinate r = r_j - r_i (velocity u = -g) it is F = m_eff Omega z x u with
+    Omega = -g_t / |r| the rate at which the pair orbits: along n the attraction m_eff g_t^2 / |r|,
+    which cancels the orbiting pair's centrifugal acceleration in its radial motion, along t
+    m_eff g_t g_n / |r|, which cancels the Coriolis term of its tangential motion. F . u = 0: it does no
+    work. It jumps at touch and at separation, so the first sample is weighted as the dashpot's
+    (``weight``, u + 1/2) and a sample after which the overlap ends within the step (s = delta /
+    (-g_n dt) < 1, on the straight line) by s + 1/2; both components by the same factor, so each
+    sample stays work-free.
+    """
+    s = jnp.where(g_n < 0, overlap / jnp.where(g_n < 0, -g_n * dt, 1.0), 2.0)
+    w = weight * jnp.where(s < 1.0, s + 0.5, 1.0)
+    c = jnp.where(contact, w * 0.5 * law.mass * g_t / dist, 0.0)
+    return c * g_t, -c * g_n
 
 
 def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, lam_prev, h_prev,
-                   dt, overlap, g_n, g):
-    """F_t, R (tangential impulse still to deliver) and H of the impulse_ratio law for one step,
-    and the factor its normal force is raised by (module docstring).
+                   dt, overlap, g_n):
+    """F_t, R (tangential impulse still to deliver) and H of the impulse_ratio law for one step
+    (module docstring).
 
     R = J_t* and H are set at first touch from the half-step (pre-contact) velocities, resolved
-    on the normal the pair will have at its largest overlap (the apse, half the force pulse
-    after first touch, estimated on straight lines): a contact turns its normal by
-    ~ g_t t_n / d, and the hard-sphere rule the soft collision is compared with lives in the
-    apse frame (the pulse is symmetric about it; first-touch velocities would put r_t 0.07
-    low at 85 deg, g t_n / d = 1e-3). The kick I = lambda_k F_n dt is scaled by s in [0, 1] so
-    that its work dW = I g_ct + I^2 / (2 m_t) stays within max(H, 0). ``g`` is v_i - v_j at the
-    new time (the dashpot's), whose tangential part sets the centrifugal g_t^2 / |r|.
+    on the normal at touch (u dt before this step, on the straight line): with the co-rotation
+    force (``_co_rotation_force``) the contact is the rule's collision at that normal, carried
+    round by the orbit. The kick I = lambda_k F_n dt is scaled by s in [0, 1] so that its work
+    dW = I g_ct + I^2 / (2 m_t) stays within max(H, 0).
     """
     from .collision import CollisionRule, tangential_coupling, tangential_restitution
 
@@ -570,13 +543,8 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     r_n = law.rule_normal_restitution
     m_t = q * 0.5 * law.mass / (1.0 + q)
     rule = CollisionRule(r_n, law.rule_max_tangential_restitution, law.friction, q)
-    # relative position at the apse on straight lines: r_ij - g tau, tau from now (touch was u dt ago)
-    tau = jnp.maximum(_apse_time(law) - u * dt, 0.0)
-    # no later than the straight-line closest approach (grazing passages shorter than the pulse)
-    gg = jnp.sum(g_half * g_half, axis=-1)
-    t_close = jnp.where(gg > 0, jnp.sum(r_ij * g_half, axis=-1) / jnp.where(gg > 0, gg, 1.0), 0.0)
-    tau = jnp.minimum(tau, jnp.maximum(t_close, 0.0))
-    r_a = r_ij - g_half * tau[..., None]
+    # relative position at touch, u dt ago on the straight line
+    r_a = r_ij + g_half * (u * dt)[..., None]
     d_a = jnp.sqrt(jnp.maximum(jnp.sum(r_a * r_a, axis=-1), 1e-300))
     n_a = r_a / d_a[..., None]
     t_a = jnp.stack([-n_a[..., 1], n_a[..., 0]], axis=-1)
@@ -601,20 +569,12 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     # whatever g_n0): the history slot holds what is left of it, R
     j_t = lam0 * (1.0 + r_n) * m_eff * g_n0
     rest = jnp.where(new, jnp.where(approach, j_t, 0.0), lam_prev)
-    # this step's ratio: what is left over the normal impulse still to come, J_rem (from the
-    # oscillator's state, ``_remaining_normal_impulse``) plus half of this sample (velocity Verlet
-    # applies it for dt centred on now); a sample that exceeds it is the last and delivers all of R
-    r2 = jnp.maximum(jnp.sum(r_ij * r_ij, axis=-1), 1e-300)
-    g_t = (r_ij[..., 0] * g[..., 1] - r_ij[..., 1] * g[..., 0]) / jnp.sqrt(r2)
-    j_rem = _remaining_normal_impulse(law, overlap, g_n, f_n, g_t**2 / jnp.sqrt(r2))
-    lam = rest / jnp.maximum(j_rem + 0.5 * f_n * dt, jnp.maximum(f_n * dt, 1e-300))
-    # where R needs more than mu F_n (a sliding contact whose normal impulse falls short of the
-    # rule's), the normal force is raised with it, by at most NORMAL_BOOST (1 - r_n)
-    mu_f = jnp.where(jnp.isinf(law.friction), 1.0, law.friction)
-    boost = jnp.where(jnp.isinf(law.friction) | (law.friction <= 0), 1.0,
-                      jnp.clip(jnp.abs(lam) / mu_f, 1.0, 1.0 + NORMAL_BOOST * (1.0 - r_n)))
+    # this step's ratio: what is left over (1 - DELIVERY_MARGIN) x the normal impulse still to come,
+    # J_rem (``_remaining_normal_impulse``) plus half of this sample (velocity Verlet applies it for
+    # dt centred on now); a sample that exceeds it is the last and delivers all of R
+    j_rem = _remaining_normal_impulse(law, overlap, g_n, f_n)
+    lam = rest / jnp.maximum((1.0 - DELIVERY_MARGIN) * (j_rem + 0.5 * f_n * dt), jnp.maximum(f_n * dt, 1e-300))
     lam = jnp.clip(lam, -law.friction, law.friction)
-    f_n = boost * f_n
     h = jnp.where(new, h0, h_prev)
     kick = lam * f_n * dt
     # slip along the kick before it (p < 0: the kick brakes) and the largest slip it may leave:
@@ -638,7 +598,7 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     f_t = s * lam * f_n
     rest = jnp.where(contact, rest - f_t * dt, 0.0)
     h = jnp.where(contact, h - work, 0.0)
-    return f_t, rest, h, boost
+    return f_t, rest, h
 
 
 def _cundall_strack(law: ContactLaw, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev, trial_prev,
@@ -709,28 +669,37 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
     f_n = jnp.where(contact, jnp.maximum(trial, 0.0), 0.0)
     trial = jnp.where(safe, trial, 0.0)
     model = law.compiled_model
+    if model != "cundall_strack":
+        # the co-rotation force (impulse_ratio): g_t is the centres' tangential relative velocity at the
+        # new time (the dashpot's)
+        g_t = jnp.where(safe, (r_ij[..., 0] * g[..., 1] - r_ij[..., 1] * g[..., 0]) / dist, 0.0)
+        co_n, co_t = _co_rotation_force(law, g_t, g_n, dist, overlap, weight, contact, dt)
     if law.no_tangential_force:  # impulse_ratio with J_t* = 0 in every element (ContactLaw): exact zeros
         zeros = jnp.zeros_like(overlap)
-        force = -f_n[..., None] * n
+        force = (co_n - f_n)[..., None] * n + co_t[..., None] * t
         return PairForces(force=force, torque=zeros, xi=zeros, budget=zeros, overlap=overlap, normal_trial=trial,
                           new_contact=new)
     if model != "impulse_ratio":
         f_t_cs, xi_cs = _cundall_strack(law, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev,
                                         trial_prev, dt)
     if model != "cundall_strack":
-        f_t_ir, rest, h, boost = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new,
-                                                contact, xi_prev, budget_prev, dt, overlap, g_n, g)
+        f_t_ir, rest, h = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact,
+                                         xi_prev, budget_prev, dt, overlap, g_n)
     if model == "cundall_strack":
-        f_t, xi, budget = f_t_cs, xi_cs, jnp.zeros_like(overlap)
-    elif model == "impulse_ratio":
-        f_t, xi, budget, f_n = f_t_ir, rest, h, boost * f_n
+        force = -f_n[..., None] * n + f_t_cs[..., None] * t
+        return PairForces(force=force, torque=radius * f_t_cs, xi=xi_cs, budget=jnp.zeros_like(overlap), overlap=overlap,
+                          normal_trial=trial, new_contact=new)
+    if model == "impulse_ratio":
+        f_t, xi, budget = f_t_ir, rest, h
     else:  # MIXED_MODELS: both laws evaluated, one selected per pair
         ratio = law.tangential_model == _IMPULSE_RATIO
         f_t = jnp.where(ratio, f_t_ir, f_t_cs)
         xi = jnp.where(ratio, rest, xi_cs)
         budget = jnp.where(ratio, h, 0.0)
-        f_n = jnp.where(ratio, boost * f_n, f_n)
-    force = -f_n[..., None] * n + f_t[..., None] * t
+        co_n = jnp.where(ratio, co_n, 0.0)
+        co_t = jnp.where(ratio, co_t, 0.0)
+    # the torque is the tangential contact force's alone: the co-rotation force acts on the centres
+    force = (co_n - f_n)[..., None] * n + (f_t + co_t)[..., None] * t
     torque = radius * f_t
     return PairForces(force=force, torque=torque, xi=xi, budget=budget, overlap=overlap, normal_trial=trial,
                       new_contact=new)
