@@ -180,40 +180,51 @@ def _normal_error(out, cases):
 def test_binary_collisions_follow_the_rule(collider, grid):
     """Default numerics (20 steps per contact, |g| t_n / d = 0.02), in the pair's frame
     (``_run``): on the whole grid (every angle 0-85 deg, r_n, r_t^m, mu, spins) the outgoing slip
-    is within 0.011 of the rule's (``_slip_error``; measured 0.0100) and g_n' = -r_n g_n within
-    0.01 (measured 0.0055 up to 80 deg, 0.0090 at 85). Before the orbit force and the touch
-    normal (benchmarks/contact/README.md) the law measured 0.074 and 0.039 (0.065 at 85 deg) in
-    this frame. The Cundall-Strack spring is off by up to 0.47 (slip).
+    is within 0.01 of the rule's (``_slip_error``, issue 10's bound; measured 0.0097) and
+    g_n' = -r_n g_n within 0.01 (measured 0.0090 at 85 deg) and within 0.006 up to 80 deg
+    (measured 0.0055). Before the co-rotation force and the touch normal
+    (benchmarks/contact/README.md) the law measured 0.074 (slip) and 0.039 (r_n; 0.065 at 85 deg)
+    in this frame. The Cundall-Strack spring is off by up to 0.47 (slip).
 
-    What remains is the time step's: the spring-dashpot's r_n' is 0.0054 low head-on at r_n = 0.5
-    (velocity Verlet, O(dt^2), the same for both laws), and where the Coulomb cap binds the slip
-    carries it through J_t = mu J_n (the largest slip errors, 0.010 at r_n = 0.5, mu = 0.5; the
-    issue's 0.01 is met up to this shared normal error, hence 0.011).
+    What remains is the time step's (the next test: 0.0004 and 0.0010 with 80 steps at the same
+    t_n): the spring-dashpot's r_n' is 0.0054 low head-on at r_n = 0.5, 20 steps (velocity Verlet,
+    O(dt^2), the same for both laws: hence 0.006 up to 80 deg), and where the Coulomb cap binds the
+    slip carries it through J_t = mu J_n: J_n 0.37% short at r_n = 0.5 moves the slip by
+    0.0037 mu (1 + r_n) (m_eff / m_t) g_n = 0.0097 g_n at mu = 0.5, the largest slip error
+    measured. At 85 deg the co-rotation force's jumps at touch and separation (weighted to first
+    order) add to r_n (0.0090; 0.042 at 89 deg, next tests).
     """
     out = _run(collider, grid)
-    assert np.max(_slip_error(out)) < 0.011
+    gamma = np.array([c[0] for c in grid])
+    assert np.max(_slip_error(out)) < 0.01
     assert np.max(_normal_error(out, grid)) < 0.01
+    assert np.max(_normal_error(out, grid)[gamma <= 80.0]) < 0.006
 
 
 def test_converges_as_t_n_shrinks(collider, grid):
     """t_n / 4 (|g| t_n / d = 5e-3) with 80 steps per contact: the largest slip error on the grid
     falls below half that at the default numerics and below 0.004 at every angle up to 85 deg
-    (measured 0.0015, from 0.0100), r_n within 0.002 (measured 0.0004)."""
+    (measured 0.0004, from 0.0097), r_n within 0.002 (measured 0.0004). The error is the time
+    step's, not the contact time's: 80 steps at the default t_n give 0.0004 and 0.0010 as well
+    (bounds 0.002; t_n / 4 at 20 steps still 0.0098 and 0.0055)."""
     coarse = np.max(_slip_error(_run(collider, grid)))
     out = _run(collider, grid, t_n=T_N / 4, steps=4 * STEPS)
     fine = np.max(_slip_error(out))
     assert fine < 0.004
     assert fine < 0.5 * coarse
     assert np.max(_normal_error(out, grid)) < 0.002
+    out = _run(collider, grid, steps=4 * STEPS)
+    assert np.max(_slip_error(out)) < 0.002
+    assert np.max(_normal_error(out, grid)) < 0.002
 
 
 def test_grazing_converges(collider, grid):
     """89 deg, the grid's 54 (r_n, r_t^m, mu, spin) combinations x 18 random phases: the slip is
-    within 0.01 at the default numerics (measured 0.0048; before the orbit force 0.37 in this
-    frame), and the normal restitution's error, which at grazing incidence comes from the orbit
-    force's jumps at touch and separation (weighted to first order), falls with the time step:
-    20 steps 0.042, 80 steps 0.0072 (bounds 0.06, 0.012). 86-88 deg: r_n 0.010-0.018, slip
-    <= 0.0085 (benchmarks/contact/rt_grid.json). Collisions above 85 deg are 0.4% of a gas's."""
+    within 0.01 at the default numerics (measured 0.0012; before the co-rotation force 0.37 in
+    this frame), and the normal restitution's error, which at grazing incidence comes from the
+    co-rotation force's jumps at touch and separation (weighted to first order), falls with the
+    time step: 20 steps 0.042, 80 steps 0.0072 (bounds 0.06, 0.012). 86-88 deg: r_n 0.010-0.018,
+    slip <= 0.0037 (benchmarks/contact/rt_grid.json). Collisions above 85 deg are 0.4% of a gas's."""
     graze = [(89.0,) + c[1:] for c in grid]  # same batch shape: no recompilation
     out = _run(collider, graze)
     assert np.max(_slip_error(out)) < 0.01
@@ -266,8 +277,8 @@ def test_gas_averaged_energy_exchange(collider, grid, mu, r_n, rtm, spin_t):
     impact parameter): these two averages set a homogeneous gas's T_tr and R (molecular chaos).
     Bounds, as fractions of the rule's mean total loss: translational 0.6% (the spring-dashpot's
     time-step error: r_n' 1.0e-3 low at r_n = 0.9, 20 steps, phase-averaged, is 1% of the normal
-    loss; measured -0.34% and -0.31%: the soft collisions lose a little more), rotational 0.1%
-    (measured 0.00% and +0.02%). Before the orbit force and the touch normal the law measured
+    loss; measured -0.52% and -0.38%: the soft collisions lose a little more), rotational 0.1%
+    (measured 0.00% and 0.00%). Before the co-rotation force and the touch normal the law measured
     +0.78% / +0.06% (mu = 0.1: its normal boost over-corrected at 20 steps) and -1.07% / +0.78%
     (mu = inf: the rule applied at the apse normal, turned by ~ g t_n / (2 d) from the touch one)."""
     g, gam, w, ph = _gas_collisions(np.random.default_rng(7), len(grid), spin_t)
@@ -387,15 +398,15 @@ def dense():
 def test_dense_elastic_rough_gas_conserves_energy(dense):
     """r_n = 1, r_t^m = 1, mu = inf (an energy-conserving rule), phi = 0.6, ~4 collisions per
     disc: E* never exceeds its start by more than the one-kick offset below (5e-3; measured
-    +4.0e-3), stays within 1.5e-2 of it at every sample and ends closer to it than the
+    +3.8e-3), stays within 1.5e-2 of it at every sample and ends closer to it than the
     Cundall-Strack law on the same gas, which loses the spring energy left when contacts
-    release (measured: impulse_ratio max |dE*/E| 1.31e-2, end -1.10e-2; cundall_strack end
+    release (measured: impulse_ratio max |dE*/E| 1.23e-2, end -1.06e-2; cundall_strack end
     -2.3e-2; frictionless 3e-4).
 
     The loss is the work budget's cuts in contacts that are not binary (three discs, a slip
     changed by a neighbour's contact): seed-dependent, never a gain; on seeds 11-14 of this gas
-    max |dE*/E| is 0.78-1.9e-2 with this law, 0.75-1.8e-2 with its previous form (rule at the apse
-    normal, normal boost, no orbit force) and 0.44-2.0e-2 with J_t = lambda J_n (7.7e-3 on this
+    max |dE*/E| was 0.75-1.8e-2 with the law's previous form (rule at the apse normal, normal
+    boost, no co-rotation force; 1.19e-2 on this seed) and 0.44-2.0e-2 with J_t = lambda J_n (7.7e-3 on this
     seed, whose 1e-2 bound this test had), so 1.5e-2 is this seed's value with margin, not a
     property of the law's accuracy.
     E* at a full step carries an offset of up to one step's tangential work: the budget is

@@ -35,30 +35,52 @@ contact delivers the tangential impulse of the hard-sphere rule, in proportion t
 
     J_t* = lambda (1 + r_n) m_eff g_n0,    lambda = -2 eta g_ct0 / ((1 + r_n) g_n0),
 
-fixed at first touch from the approach velocities (g_n0 > 0, g_ct0, resolved on the normal the
-pair will have at its largest overlap, ``_impulse_ratio``), with the rule's r_t = min(r_t^C, r_t^m),
+fixed at first touch from the approach velocities (g_n0 > 0, g_ct0, resolved on the normal at
+touch, ``_impulse_ratio``), with the rule's r_t = min(r_t^C, r_t^m),
 eta = q (1 + r_t) / (2 (1 + q)) (``roughgas.collision``); at mu = inf J_t* = -(1 + r_t^m) m_t g_ct0
 whatever g_n0, on the Coulomb branch (r_t = r_t^C) |J_t*| = mu (1 + r_n) m_eff g_n0. The history
 slot holds what is left of it, R (R = J_t* at touch), and each step applies
 
-    F_t = s lambda_k F_n,    lambda_k = clip(R / max(J_rem + F_n dt / 2, F_n dt), -mu, mu),
+    F_t = s lambda_k F_n,    lambda_k = clip(R / max((1 - DELIVERY_MARGIN)(J_rem + F_n dt / 2), F_n dt), -mu, mu),
 
-J_rem the normal impulse the pulse still delivers from the present (delta, g_n), predicted in
-closed form for the spring-dashpot with the orbiting pair's centrifugal acceleration g_t^2 / |r|
-(``_remaining_normal_impulse``): in a head-on collision lambda_k = lambda at every step; at
-grazing incidence the pulse is shorter than the spring-dashpot alone would make it, and lambda_k
-follows, so the whole J_t* is delivered (an impulse tied to J_n, J_t = lambda J_n, carried the
-normal law's grazing error of r_n, 0.04 at 85 deg, into r_t). A sample exceeding J_rem is the
-last and delivers all of R; |F_t| <= mu F_n at every step. Where R needs more than mu F_n (a
-sliding contact whose normal pulse falls short of the rule's (1 + r_n) m_eff g_n0, its r_n' < r_n
-at grazing incidence), the applied normal force is raised by the factor |R| / (mu J_rem) (capped
-at 1 + NORMAL_BOOST (1 - r_n): none for r_n = 1, mu = inf or mu = 0), so that J_t = mu J_n still
-holds step by step. R = 0 for mu = 0, r_t = -1 or a contact that starts without approach
-(g_n0 <= 0); a smooth or an elastic perfectly rough pair (r_n = 1) has no boost, so the
-conservative limits are the plain spring with the rule's tangential impulse. An isolated
-binary collision thus returns the rule's g_ct' up to the prediction of the apse normal and of
-J_rem (O(dt^2) and O((g t_n / d)^2); benchmarks/contact/rt_grid: within 0.0063 of the rule at
-every angle 0-85 deg at the default numerics).
+J_rem the normal impulse the pulse still delivers from the present (delta, g_n), in closed form
+for the free spring-dashpot (``_remaining_normal_impulse``; exact here, see the co-rotation force
+below). A sample exceeding the denominator is the last and delivers all of R; the margin (0.1)
+delivers R slightly ahead of the pulse, so that where the Coulomb cap binds (lambda = +-mu)
+J_t = mu J_n holds step by step instead of losing impulse to the clip; |F_t| <= mu F_n at every
+step. R = 0 for mu = 0, r_t = -1 or a contact that starts without approach (g_n0 <= 0).
+
+The co-rotation force (``_co_rotation_force``). A pair in contact orbits, at the rate
+Omega = -g_t / |r| (g_t = g . t, the centres' tangential relative velocity). In the pair's
+co-rotating frame its relative motion feels the centrifugal acceleration g_t^2 / |r|, which
+shortens the spring-dashpot's pulse at grazing incidence so that it dissipates less than the rule
+(r_n' = r_n + 0.045 at 85 deg, r_n = 0.5, g t_n / d = 0.02; +0.11 at 88: the pulse ends early), and
+the Coriolis acceleration, which turns the slip by -Omega g_n (the rule resolved at any one normal
+misses it by ~ g_n g_t t_n / d). The impulse_ratio law adds, on the relative coordinate r = r_j - r_i
+(velocity u = -g), the force
+
+    F_co = m_eff Omega z x u:   m_eff g_t^2 / |r| attracting along n,   m_eff g_t g_n / |r| along t,
+
+acting on the centres (no torque) while the discs overlap, weighted at touch and separation as the
+dashpot's onset. It cancels both terms: the overlap follows the head-on oscillator at every impact
+angle (the pulse lasts t_n, J_n = (1 + r_n) m_eff g_n0 up to the time step's error, J_rem is the
+free oscillator's), and the slip changes only by the tangential law's force. A binary collision
+is then the rule's collision at the touch normal, carried round by the angle the pair orbits
+during the contact: in the pair's frame (incoming on the touch normal, outgoing on the separation
+normal) g_n' = -r_n g_n and g_ct' = -r_t g_ct. F_co . u = 0: it does no work, in any
+configuration, so it changes none of the energy statements below. It is not a contact force: the
+friction cap and the impulse ratio refer to the spring-dashpot's F_n >= 0. (The frame: -g_n' / g_n
+in the pair's frame is the ratio of d|r|/dt at separation and at touch, the two instants at which
+the discs touch, with no choice of normal; for a smooth pair it equals the energy restitution
+sqrt(1 - dE / (m_eff g_n0^2 / 2)) exactly. The law's previous form resolved the rule at the apse
+normal, raised the normal force of sliding contacts to make up the pulse's shortfall and had no
+co-rotation force: r_n off by 0.065 at 85 deg in this frame, slip by 0.074; an orbit attraction
+alone, without the Coriolis term, does work when the tangential force changes g_t and made
+near-elastic rough grazing collisions gain up to 1e-3 of their energy.) Binary collisions
+(benchmarks/contact/rt_grid, pair's frame, default numerics): slip within 0.0097 of the rule and
+r_n within 0.0055 at every angle 0-80 deg (0.0090 at 85), both the spring-dashpot's time-step
+error (velocity Verlet: r_n' 0.0054 low head-on at r_n = 0.5, 20 steps), which the Coulomb branch
+carries through J_t = mu J_n; with 80 steps at the same t_n 0.0004 and 0.0010.
 
 s < 1 only in contacts that are not binary (three discs, enduring contacts, slip changed by
 another contact). The kick I = F_t dt of one step changes the pair's kinetic energy by
@@ -84,7 +106,7 @@ Hence
   step; and at a full step velocity Verlet's velocities hold half of the last kick while H is
   charged for all of it, so E* sampled there carries an offset of up to one kick's work
   (measured: an undriven elastic rough gas at phi = 0.6 never rises above its start by more
-  than 3.9e-3 and keeps E* within 1.19e-2, ending at -1.02e-2 (a loss: the budget's cuts in
+  than 3.8e-3 and keeps E* within 1.23e-2, ending at -1.06e-2 (a loss: the budget's cuts in
   contacts that are not binary), where the Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E*
   never rises between samples; a hand-built three-disc event never rises above its start;
   ``tests/test_impulse_ratio.py``). ``integrator.energy`` reports max(H, 0) as the
@@ -272,8 +294,9 @@ class ContactLaw(eqx.Module):
             ``tangential_model``.
         no_tangential_force: static: True for an impulse_ratio law (compiled_model) whose every
             element has r_t^m = -1 or mu = 0. Its tangential impulse J_t* is then zero at every
-            touch, so R, F_t and H stay exact zeros and the normal boost is 1: ``pair_forces``
-            skips the law (same results; the smooth peer scene paid 1.48x the spring for it).
+            touch, so R, F_t and H stay exact zeros: ``pair_forces`` skips the tangential law and
+            applies only the normal and co-rotation forces (same results; the smooth peer scene
+            paid 1.48x the spring for it).
             Left None it is derived from concrete fields (False when traced); given True, the
             fields must allow it. The spring keeps its force-free displacement xi, so it is
             never set there.
