@@ -91,11 +91,15 @@ def _make_collider():
 
         return jax.lax.fori_loop(0, n_steps, body, (s, jnp.asarray([1.0, 0.0])))
 
-    def collide(r_n, rtm, mu, g_n=1.0, g_ct=0.0, phase=0.0, model="impulse_ratio"):
+    def collide(r_n, rtm, mu, g_n=1.0, g_ct=0.0, phase=0.0, model="impulse_ratio", pair=False):
         """Collide with relative velocity g_n along n = x and slip g_ct at first touch.
 
         Returns (r_n, r_t, J_n, J_t, spins) measured in the apse frame (normal halfway between its
-        directions at first touch and at separation; the frame of the hard-sphere rule).
+        directions at first touch and at separation; the frame of the hard-sphere rule), or with
+        ``pair`` in the pair's frame (incoming on the touch normal n = x, outgoing on the normal at
+        separation), where J_n = m_eff (g_n - g_n') and J_t = m_t (g_ct' - g_ct) are the impulses
+        that change the relative normal velocity and the slip (the impulse_ratio law's co-rotation
+        force turns the relative velocity with the pair, so a fixed frame's impulse mixes them).
         """
         law = ContactLaw.from_restitution(r_n, rtm, mu, T_N, tangential_model=model)
         g = np.array([g_n, g_ct])
@@ -110,6 +114,16 @@ def _make_collider():
         v, w = np.asarray(s.velocity), np.asarray(s.spin)
         g2 = v[0] - v[1]
         assert np.sum((np.asarray(s.position[1] - s.position[0])) ** 2) > 1.0, "still in contact"
+        if pair:
+            r = np.asarray(s.position[1] - s.position[0])
+            rg, gg, rr = r @ g2, g2 @ g2, r @ r
+            n_s = r + g2 * (-rg - math.sqrt(max(rg**2 - gg * (rr - 1.0), 0.0))) / gg  # back to |r| = 1
+            n_s /= np.linalg.norm(n_s)
+            t_s = np.array([-n_s[1], n_s[0]])
+            gn1, gct1 = g2 @ n_s, g2 @ t_s + 0.5 * (w[0] + w[1])
+            m_t = 0.4 * 0.5 / 1.4
+            r_t = -gct1 / g_ct if g_ct != 0 else math.nan
+            return -gn1 / g_n, r_t, 0.5 * (g_n - gn1), m_t * (gct1 - g_ct), w
         gn0, gct0 = g @ na, g @ ta
         jv = v[0] - vel[0]  # impulse on particle 1 (m = 1)
         r_t = -(g2 @ ta + 0.5 * (w[0] + w[1])) / gct0 if gct0 != 0 else math.nan
@@ -152,7 +166,7 @@ def test_head_on_sticks_with_finite_friction(collide, rtm):
         assert abs(j_t) < 0.5 * abs(j_n)
 
 
-@pytest.mark.parametrize("model, tol", [("cundall_strack", 1e-2), ("impulse_ratio", 2.5e-2)])
+@pytest.mark.parametrize("model, tol", [("cundall_strack", 1e-2), ("impulse_ratio", 1e-3)])
 @pytest.mark.parametrize("mu", [0.1, 0.5])
 def test_grazing_slides_at_coulomb_limit(collide, mu, model, tol):
     """g_ct / g_n = 20: r_t^C = -1 + mu 1.9 3.5 / 20 < r_t^m, so |J_t| = mu |J_n|.
@@ -160,14 +174,14 @@ def test_grazing_slides_at_coulomb_limit(collide, mu, model, tol):
     cundall_strack: the spring needs a time ~ mu gamma_n / (k_t g_ct / g_n) to reach the cap
     after onset; that deficit is below 1e-2 of J_t here (measured).
     impulse_ratio: |F_t| <= mu F_n at every step, and the law delivers the rule's Coulomb impulse
-    mu (1 + r_n) m_eff g_n0 with g_n0 on the normal predicted (straight lines) for the largest
-    overlap, not mu times the pulse's own J_n in this test's frame (the normal halfway between
-    touch and separation): at 87 deg the two frames' g_n differ by ~ 1-2% (the normal turns by
-    |g| t_n / d = 0.02 rad during the contact, ~ 0.4 of the impact's 0.05 rad from grazing), so
-    |J_t| / (mu |J_n|) is 0.984-0.99 here (measured), within 2.5e-2.
+    mu (1 + r_n) m_eff g_n0, g_n0 on the touch normal, while the normal pulse (the head-on one,
+    thanks to the co-rotation force) delivers (1 + r_n) m_eff g_n0: in the pair's frame
+    (``collide(pair=True)``: the impulses that change the normal velocity and the slip)
+    |J_t| / (mu |J_n|) = 1 at every step (the delivery margin keeps the cap binding), measured
+    0.99989-1.000005 over the phases (the last samples' rounding), within 1e-3.
     """
     for phase in PHASES:
-        _, _, j_n, j_t, _ = collide(0.9, 0.4, mu, g_ct=20.0, phase=phase, model=model)
+        _, _, j_n, j_t, _ = collide(0.9, 0.4, mu, g_ct=20.0, phase=phase, model=model, pair=model == "impulse_ratio")
         assert abs(j_t) / (mu * abs(j_n)) == pytest.approx(1.0, abs=tol), phase
 
 
@@ -182,8 +196,9 @@ def test_frictionless_leaves_spins(collide):
 def test_force_free_impulse_ratio_skips_nothing(r_tm, mu):
     """An impulse_ratio law whose rule gives r_t = -1 (r_t^m = -1, or mu = 0: r_t^C = -1) has
     J_t* = 0 at every touch, so ContactLaw marks it ``no_tangential_force`` and pair_forces skips
-    the law: the forces, torques, R and H must equal the full law's exactly (== treats the full
-    law's signed zeros as zeros) on random touching, new, ongoing and separated pairs."""
+    the law: the torques, R and H must equal the full law's exactly (== treats the full law's
+    signed zeros as zeros), the forces to round-off, on random touching, new, ongoing and separated
+    pairs."""
     import dataclasses
 
     law = ContactLaw.from_restitution(0.9, r_tm, mu, 0.01)
@@ -203,8 +218,13 @@ def test_force_free_impulse_ratio_skips_nothing(r_tm, mu):
     outs = [jax.jit(lambda lw: pair_forces(lw, r_ij, g, g, w, jnp.zeros(n_pairs), ov_prev, tr_prev, 0.5, 5e-4))(lw)
             for lw in (law, full)]
     assert int(jnp.sum(outs[0].overlap > 0)) > 50  # the sample holds contacts
-    for name in ("force", "torque", "xi", "budget", "overlap", "normal_trial", "new_contact"):
+    for name in ("torque", "xi", "budget", "overlap", "normal_trial", "new_contact"):
         assert bool(jnp.all(getattr(outs[0], name) == getattr(outs[1], name))), name
+    # the force: the same normal, co-rotation and (zero) tangential terms, summed by two programs
+    # that XLA may contract into fused multiply-adds differently: equal to the last bits (measured
+    # 1 pair of 400 differing by 1 ulp)
+    f0, f1 = np.asarray(outs[0].force), np.asarray(outs[1].force)
+    assert np.max(np.abs(f0 - f1)) <= 4 * np.finfo(float).eps * np.max(np.abs(f1))
     # a batch mixing force-free and frictional laws compiles the full law for all
     from roughgas._pytree import stack
 

@@ -295,8 +295,9 @@ class ContactLaw(eqx.Module):
         no_tangential_force: static: True for an impulse_ratio law (compiled_model) whose every
             element has r_t^m = -1 or mu = 0. Its tangential impulse J_t* is then zero at every
             touch, so R, F_t and H stay exact zeros: ``pair_forces`` skips the tangential law and
-            applies only the normal and co-rotation forces (same results; the smooth peer scene
-            paid 1.48x the spring for it).
+            applies only the normal and co-rotation forces (same results up to round-off, the
+            forces' last bit where XLA contracts the sums differently; the smooth peer scene paid
+            1.48x the spring for the full law).
             Left None it is derived from concrete fields (False when traced); given True, the
             fields must allow it. The spring keeps its force-free displacement xi, so it is
             never set there.
