@@ -68,7 +68,12 @@ free oscillator's), and the slip changes only by the tangential law's force. A b
 is then the rule's collision at the touch normal, carried round by the angle the pair orbits
 during the contact: in the pair's frame (incoming on the touch normal, outgoing on the separation
 normal) g_n' = -r_n g_n and g_ct' = -r_t g_ct. F_co . u = 0: it does no work, in any
-configuration, so it changes none of the energy statements below. It is not a contact force: the
+configuration, so it changes none of the energy statements below. Its t component has a torque
+|r| F about the pair's centre, so it changes the orbital angular momentum during a contact; the
+outcome in the pair's frame is the rule's, which conserves the total (a rotation by the orbit angle
+preserves r x u), and the net change of the total angular momentum (orbital + spins) per binary
+collision is the time step's error: on the rt_grid cases at most 1.4e-4 m_eff |g| d at the default
+numerics, 8e-6 with 80 steps per contact (the law's previous form: 5.0e-3, at 80 steps too). It is not a contact force: the
 friction cap and the impulse ratio refer to the spring-dashpot's F_n >= 0. (The frame: -g_n' / g_n
 in the pair's frame is the ratio of d|r|/dt at separation and at touch, the two instants at which
 the discs touch, with no choice of normal; for a smooth pair it equals the energy restitution
