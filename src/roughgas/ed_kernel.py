@@ -21,10 +21,10 @@ Events. Each disc i has exactly one pending event, the earliest of
     overlapping, approaching pair (r^2 < sigma^2 from round-off) gets t = 0: it collides now);
   * the rim of its skin, |r_i - a_i| = s (``skin_radius``: SKIN mean spacings, 0.61 sigma at
     phi = 0.34), where it is re-anchored (a list rebuild).
-The pending events sit in an indexed 4-ary min-heap over the discs, keys stored in the heap
-(O(log N) per update).
-Software prefetches fetch the data of the likely next events (the next kick's two discs, the
-heap root's children) while the present one runs; they change no result.
+The pending events sit in a calendar of time buckets (Paul, J. Comput. Phys. 221, 615 (2007)):
+O(1) per update, the next event the earliest of the first non-empty bucket.
+Software prefetches fetch the data of the next kick's two discs while the events before it
+run; they change no result.
 Positions are lazy: disc i stores r_i at its own time t_i; r_i(t) = r_i + v_i (t - t_i).
 Every collision and kick bumps the disc's event counter; a predicted collision records the
 partner's counter and is discarded as stale (and its disc re-predicted) when that changed.
@@ -87,10 +87,10 @@ COUNT_NAMES = ("collisions", "list_rebuilds", "kicks", "stale_events", "guarded_
 _C_COLL, _C_LIST, _C_KICK, _C_STALE, _C_GUARD, _C_CORR, _C_PRED, _C_REBUILD = range(8)
 
 #: rows of the optional profile (``advance(profile=...)``, int64 (len, 2): cycles, events): the
-#: time of each event type from its pop to its last heap update (predictions included), the
-#: heap updates alone (a part of the four before), and the samples at the targets
-PROFILE_NAMES = ("collisions", "kicks", "list_rebuilds", "stale_events", "heap_updates", "samples")
-_P_COLL, _P_KICK, _P_LIST, _P_STALE, _P_HEAP, _P_SAMPLE = range(6)
+#: time of each event type from its pop to its last calendar update (predictions included), the
+#: calendar updates alone (a part of the four before), and the samples at the targets
+PROFILE_NAMES = ("collisions", "kicks", "list_rebuilds", "stale_events", "calendar_updates", "samples")
+_P_COLL, _P_KICK, _P_LIST, _P_STALE, _P_CAL, _P_SAMPLE = range(6)
 
 #: columns of the optional collision log: i, j, n_x, n_y, v_i (2), v_j (2), w_i, w_j before,
 #: v_i (2), v_j (2), w_i, w_j after, r_n used
@@ -125,83 +125,6 @@ def _prefetch(typingctx, arr, i, j):
     return types.void(arr, i, j), codegen
 
 
-# ------------------------------------------------------------------------------ indexed heap
-
-
-# A 4-ary min-heap over the discs, each node holding its key beside the disc's index (hkey[p] =
-# key[heap[p]]): a sift compares keys in the heap's own array (the four children share one cache
-# line) instead of reading key[] at random, and is ~log4 N = 6.7 levels deep at N = 11025
-# instead of 13. hpos[i] is disc i's node.
-
-
-@njit(inline="always")
-def _place(heap, hkey, hpos, p, i, ki):
-    """Put disc i with key ki at node p."""
-    heap[p] = i
-    hkey[p] = ki
-    hpos[i] = p
-
-
-@njit(inline="always")
-def _sift_up(heap, hkey, hpos, p, i, ki):
-    """Place disc i with key ki at node p or above it."""
-    while p > 0:
-        parent = (p - 1) >> 2
-        if hkey[parent] <= ki:
-            break
-        j = heap[parent]
-        heap[p] = j
-        hkey[p] = hkey[parent]
-        hpos[j] = p
-        p = parent
-    _place(heap, hkey, hpos, p, i, ki)
-
-
-@njit(inline="always")
-def _sift_down(heap, hkey, hpos, p, i, ki):
-    """Place disc i with key ki at node p or below it."""
-    n = heap.shape[0]
-    while True:
-        c = 4 * p + 1
-        if c >= n:
-            break
-        e = min(c + 4, n)
-        best = c
-        kb = hkey[c]
-        for d in range(c + 1, e):
-            if hkey[d] < kb:
-                kb = hkey[d]
-                best = d
-        if kb >= ki:
-            break
-        j = heap[best]
-        heap[p] = j
-        hkey[p] = kb
-        hpos[j] = p
-        p = best
-    _place(heap, hkey, hpos, p, i, ki)
-
-
-@njit(inline="always")
-def _heap_update(heap, hkey, hpos, key, i):
-    """Restore the heap after key[i] changed (either direction)."""
-    p = hpos[i]
-    ki = key[i]
-    if p > 0 and ki < hkey[(p - 1) >> 2]:
-        _sift_up(heap, hkey, hpos, p, i, ki)
-    else:
-        _sift_down(heap, hkey, hpos, p, i, ki)
-
-
-@njit(inline="always")
-def _heapify(heap, hkey, hpos, key):
-    n = heap.shape[0]
-    for i in range(n):
-        _place(heap, hkey, hpos, i, i, key[i])
-    for p in range((n - 2) // 4, -1, -1):
-        _sift_down(heap, hkey, hpos, p, heap[p], hkey[p])
-
-
 @njit(**_JIT)
 def _normal_pair(base, counter, zk, zw, zf, zr):
     """Two N(0, 1) variates (the ziggurat of ``roughgas.dsmc_sequential``); returns (x, y, counter)."""
@@ -213,26 +136,127 @@ def _normal_pair(base, counter, zk, zw, zf, zr):
 # ------------------------------------------------------------------------------ cells
 
 
-@njit(inline="always")
-def _cell_insert(head, nxt, prv, c, i):
-    h = head[c]
-    nxt[i] = h
-    prv[i] = -1
-    if h >= 0:
-        prv[h] = i
-    head[c] = i
+# The anchor grid's cells are doubly linked lists of discs in two int32 arrays of N + cells + 1
+# slots: nxt[p] / prv[p] follow disc p, slot N + c stands for cell c (nxt[N + c] is its first
+# disc; the first disc's predecessor is N + c) and the last slot takes the writes meant for the
+# predecessor of no disc (-1). So insertion and removal have no branch: a helper whose array
+# arguments die on one branch only makes numba keep reference counts (atomic increments and
+# calls) on every call of it in the event loop.
 
 
 @njit(inline="always")
-def _cell_remove(head, nxt, prv, c, i):
+def _cell_insert(nxt, prv, h, i):
+    """Disc i becomes the first disc of the cell of slot h (N + cell)."""
+    f = nxt[h]
+    nxt[i] = f
+    prv[i] = h
+    prv[f if f >= 0 else prv.shape[0] - 1] = i
+    nxt[h] = i
+
+
+@njit(inline="always")
+def _cell_remove(nxt, prv, i):
+    """Disc i leaves its cell."""
     a = prv[i]
     b = nxt[i]
-    if a >= 0:
-        nxt[a] = b
-    else:
-        head[c] = b
-    if b >= 0:
-        prv[b] = a
+    nxt[a] = b
+    prv[b if b >= 0 else prv.shape[0] - 1] = a
+
+
+# ------------------------------------------------------------------------------ event calendar
+
+
+# A calendar of time buckets (Paul, J. Comput. Phys. 221, 615 (2007)) holding each disc's one
+# pending event: bucket b covers times [b w, (b + 1) w). The nb buckets of the present lap (nb a
+# power of two) are the slots b & (nb - 1) of a ring, each an unsorted doubly linked list; events
+# beyond the lap wait in an overflow list, sorted into the ring when the next lap starts. An
+# update is O(1) (unlink, link at the head of its bucket); the next event is the earliest of the
+# first non-empty bucket (~1-2 events at the width chosen). An event earlier than the present
+# bucket (the clock moved past empty buckets to a kick or a sample) joins the present bucket.
+# The lists live in two int32 arrays of N + nb + 2 slots: slot N + s stands for bucket s (N + nb:
+# the overflow; its successor is the bucket's first disc, the first disc's predecessor is the
+# slot) and the last slot takes the writes meant for the predecessor of no disc (-1), so linking
+# and unlinking have no branch (see the cells). cal (int64): [present bucket, first bucket of the
+# next lap].
+
+
+@njit(inline="always")
+def _cal_slot(te, cal, inv_w, N, nb):
+    """The list slot of an event at te: its bucket's in this lap, else the overflow's."""
+    b = max(np.int64(min(te * inv_w, 4e18)), cal[0])
+    return N + (b & (nb - 1)) if b < cal[1] else N + nb
+
+
+@njit(inline="always")
+def _cal_put(cnx, cpv, cal, inv_w, key, N, nb, i):
+    """Disc i's event (at key[i]) into its bucket (after an unlink, or when building)."""
+    h = _cal_slot(key[i], cal, inv_w, N, nb)
+    _cell_insert(cnx, cpv, h, i)
+
+
+@njit(inline="always")
+def _cal_update(cnx, cpv, cal, inv_w, key, N, nb, i):
+    """Disc i's event moved to key[i]."""
+    _cell_remove(cnx, cpv, i)
+    _cal_put(cnx, cpv, cal, inv_w, key, N, nb, i)
+
+
+@njit(**_JIT)
+def _cal_build(cnx, cpv, cal, inv_w, key, t):
+    """Every disc's event in the calendar; the present bucket that of time t."""
+    N = key.shape[0]
+    nb = cnx.shape[0] - N - 2
+    cnx[N:] = -1
+    cal[0] = np.int64(t * inv_w)
+    cal[1] = (cal[0] // nb + 1) * nb
+    for i in range(N):
+        _cal_put(cnx, cpv, cal, inv_w, key, N, nb, i)
+
+
+@njit(**_JIT)
+def _cal_new_lap(cnx, cpv, cal, inv_w, key):
+    """The next lap (the ring is empty): the overflow's events of it go to their buckets; where
+    none is that early, the lap of the earliest one. Returns False where every event is at t = inf."""
+    N = key.shape[0]
+    nb = cnx.shape[0] - N - 2
+    cal[0] = cal[1]
+    cal[1] += nb
+    while True:
+        moved = 0
+        tmin = math.inf
+        j = cnx[N + nb]
+        while j >= 0:
+            jn = cnx[j]
+            tmin = min(tmin, key[j])
+            if _cal_slot(key[j], cal, inv_w, N, nb) != N + nb:
+                _cal_update(cnx, cpv, cal, inv_w, key, N, nb, j)
+                moved += 1
+            j = jn
+        if moved > 0 or not tmin < math.inf:
+            return moved > 0
+        cal[0] = np.int64(tmin * inv_w)
+        cal[1] = (cal[0] // nb + 1) * nb
+
+
+@njit(inline="always")
+def _cal_first(cnx, cal, key, N, nb):
+    """(disc, time, True) of the earliest pending event, the present bucket moved on past empty
+    ones; (0, inf, False) where the ring is empty up to the lap's end (``_cal_new_lap`` next).
+    No call inside: an inlined helper that calls out keeps reference counts (see the cells)."""
+    while cnx[N + (cal[0] & (nb - 1))] < 0 and cal[0] + 1 < cal[1]:
+        cal[0] += 1
+    i = cnx[N + (cal[0] & (nb - 1))]
+    found = i >= 0
+    i = max(i, 0)
+    best = key[i] if found else math.inf
+    j = cnx[i] if found else -1
+    while j >= 0:
+        kj = key[j]
+        take = kj < best
+        best = kj if take else best
+        i = j if take else i
+        j = cnx[j]
+    return i, best, found
 
 
 # ------------------------------------------------------------------------------ prediction
@@ -321,7 +345,7 @@ def _anchor_cell(x, y, Ma, aell):
 
 
 @njit(inline="always")
-def _list_neighbours(i, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, both):
+def _list_neighbours(i, anc, nl, nn, anxt, Ma, aell, box, rl2, both):
     """Append to i's list every other disc whose anchor lies within rl of i's (and, ``both``, i
     to theirs); returns False where a list would exceed its room (nl has room + 1 columns, the
     last a spill slot: the caller then rebuilds every list with more room).
@@ -334,6 +358,7 @@ def _list_neighbours(i, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, both):
     cgx, cgy = _anchor_cell(x, y, Ma, aell)
     r = 1 if Ma >= 3 else 0
     room = nl.shape[1] - 1
+    N = anc.shape[0]
     n = nn[i]
     fits = True
     for ox in range(-r, r + 1):
@@ -342,7 +367,7 @@ def _list_neighbours(i, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, both):
         for oy in range(-r, r + 1):
             gy = cgy + oy
             gy = gy + Ma if gy < 0 else (gy - Ma if gy >= Ma else gy)
-            j = ahead[gx * Ma + gy]
+            j = anxt[N + gx * Ma + gy]
             while j >= 0:
                 dx = _nearest_image(x - anc[j, 0], box, half)
                 dy = _nearest_image(y - anc[j, 1], box, half)
@@ -361,7 +386,7 @@ def _list_neighbours(i, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, both):
 
 
 @njit(inline="always")
-def _rebuild(i, pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+def _rebuild(i, pos, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
     """Disc i (moved to the rim of its skin) takes its present position, brought into the box, as
     its anchor; it leaves its old neighbours' lists and joins its new neighbours'. Returns False
     where a list overflowed (``_list_neighbours``)."""
@@ -383,29 +408,27 @@ def _rebuild(i, pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
     anc[i, 0] = x
     anc[i, 1] = y
     gx, gy = _anchor_cell(x, y, Ma, aell)
-    c = gx * Ma + gy
-    if c != acell[i]:
-        _cell_remove(ahead, anxt, aprv, acell[i], i)
-        _cell_insert(ahead, anxt, aprv, c, i)
-        acell[i] = c
-    return _list_neighbours(i, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, True)
+    # i becomes the first disc of its (maybe unchanged) cell: no branch (see the cells above)
+    _cell_remove(anxt, aprv, i)
+    _cell_insert(anxt, aprv, anc.shape[0] + gx * Ma + gy, i)
+    return _list_neighbours(i, anc, nl, nn, anxt, Ma, aell, box, rl2, True)
 
 
 @njit(**_JIT)
-def _build_lists(pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+def _build_lists(pos, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
     """Every disc anchored at its position (all at one time, in the box), the anchor grid and the
     lists built; returns False where a list would exceed its room."""
-    ahead[:] = -1
+    N = pos.shape[0]
+    anxt[N:] = -1
     fits = True
-    for p in range(pos.shape[0]):
+    for p in range(N):
         anc[p, 0] = pos[p, 0]
         anc[p, 1] = pos[p, 1]
         gx, gy = _anchor_cell(pos[p, 0], pos[p, 1], Ma, aell)
-        acell[p] = gx * Ma + gy
-        _cell_insert(ahead, anxt, aprv, acell[p], p)
-    for p in range(pos.shape[0]):
+        _cell_insert(anxt, aprv, N + gx * Ma + gy, p)
+    for p in range(N):
         nn[p] = 0
-        fits &= _list_neighbours(p, anc, nl, nn, ahead, anxt, Ma, aell, box, rl2, False)
+        fits &= _list_neighbours(p, anc, nl, nn, anxt, Ma, aell, box, rl2, False)
     return fits
 
 
@@ -430,14 +453,14 @@ def _move_into_box(i, t, pos, vel, tl, box):
 
 
 @njit(**_JIT)
-def _relist_all(t, pos, vel, tl, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+def _relist_all(t, pos, vel, tl, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
     """Every disc moved to t and into the box and anchored there, the lists built, their room
     doubled until they fit; returns the lists (nl itself where it had room)."""
     N = pos.shape[0]
     for p in range(N):
         _move_into_box(p, t, pos, vel, tl, box)
     room = nl.shape[1] - 1
-    while not _build_lists(pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+    while not _build_lists(pos, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
         room *= 2
         nl = np.empty((N, room + 1), np.int32)
     return nl
@@ -481,7 +504,12 @@ def _collide(i, j, nx, ny, vel, w, r_n, rtm, mu, q, a, m):
 
 @njit(inline="always")
 def _collision(i, j, t, pos, vel, w, tl, tlast, count, counts, stats, log, n_log, box, sigma, r_n, rtm, mu, tc, q, a, m):
-    """Discs i and j (predicted to touch at t) collide: the rule with the TC guard, counters, log row n_log."""
+    """Discs i and j (predicted to touch at t) collide: the rule with the TC guard, counters, and
+    log row min(n_log, len(log) - 1) (the last row a scratch row that takes the unlogged ones).
+
+    Straight-line code (counters and the largest overlap by selects, the log always written): an
+    array argument of an inlined helper whose last use sits on one branch makes numba keep
+    reference counts (atomic increments and calls) on every collision."""
     _move(i, t, pos, vel, tl)
     _move(j, t, pos, vel, tl)
     half = 0.5 * box
@@ -491,38 +519,34 @@ def _collision(i, j, t, pos, vel, w, tl, tlast, count, counts, stats, log, n_log
     dy = _nearest_image(dy, box, half)
     dist = math.sqrt(dx * dx + dy * dy)
     overlap = 1.0 - dist / sigma
-    if overlap > stats[0]:
-        stats[0] = overlap
-    if overlap > OVERLAP_TOL:
-        counts[_C_CORR] += 1
+    stats[0] = overlap if overlap > stats[0] else stats[0]
+    counts[_C_CORR] += 1 if overlap > OVERLAP_TOL else 0
     nx = dx / dist
     ny = dy / dist
-    rn_eff = r_n
-    if r_n < 1.0 and (t - tlast[i] < tc or t - tlast[j] < tc):
-        rn_eff = 1.0
-        counts[_C_GUARD] += 1
-    if n_log < log.shape[0]:
-        log[n_log, 0] = i
-        log[n_log, 1] = j
-        log[n_log, 2] = nx
-        log[n_log, 3] = ny
-        log[n_log, 4] = vel[i, 0]
-        log[n_log, 5] = vel[i, 1]
-        log[n_log, 6] = vel[j, 0]
-        log[n_log, 7] = vel[j, 1]
-        log[n_log, 8] = w[i]
-        log[n_log, 9] = w[j]
+    guard = (r_n < 1.0) & ((t - tlast[i] < tc) | (t - tlast[j] < tc))
+    rn_eff = 1.0 if guard else r_n
+    counts[_C_GUARD] += 1 if guard else 0
+    k = min(n_log, log.shape[0] - 1)
+    log[k, 0] = i
+    log[k, 1] = j
+    log[k, 2] = nx
+    log[k, 3] = ny
+    log[k, 4] = vel[i, 0]
+    log[k, 5] = vel[i, 1]
+    log[k, 6] = vel[j, 0]
+    log[k, 7] = vel[j, 1]
+    log[k, 8] = w[i]
+    log[k, 9] = w[j]
     _collide(i, j, nx, ny, vel, w, rn_eff, rtm, mu, q, a, m)
-    if n_log < log.shape[0]:
-        log[n_log, 10] = vel[i, 0]
-        log[n_log, 11] = vel[i, 1]
-        log[n_log, 12] = vel[j, 0]
-        log[n_log, 13] = vel[j, 1]
-        log[n_log, 14] = w[i]
-        log[n_log, 15] = w[j]
-        log[n_log, 16] = rn_eff
-        log[n_log, 17] = t
-        log[n_log, 18] = overlap
+    log[k, 10] = vel[i, 0]
+    log[k, 11] = vel[i, 1]
+    log[k, 12] = vel[j, 0]
+    log[k, 13] = vel[j, 1]
+    log[k, 14] = w[i]
+    log[k, 15] = w[j]
+    log[k, 16] = rn_eff
+    log[k, 17] = t
+    log[k, 18] = overlap
     tlast[i] = t
     tlast[j] = t
     count[i] += 1
@@ -627,33 +651,41 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
     for p in range(N):
         tlast[p] = -age[p]
     anc = np.empty((N, 2))
-    acell = np.empty(N, np.int32)
-    ahead = np.full(Ma * Ma, -1, np.int32)
-    anxt = np.empty(N, np.int32)
-    aprv = np.empty(N, np.int32)
+    anxt = np.empty(N + Ma * Ma + 1, np.int32)  # the anchor grid's linked lists (see the cells)
+    aprv = np.empty(N + Ma * Ma + 1, np.int32)
     nn = np.zeros(N, np.int32)
-    nl = _relist_all(0.0, pos, vel, tl, anc, acell, np.empty((N, cap + 1), np.int32), nn, ahead, anxt, aprv, Ma,
-                     aell, box, rl2)
+    nl = _relist_all(0.0, pos, vel, tl, anc, np.empty((N, cap + 1), np.int32), nn, anxt, aprv, Ma, aell, box, rl2)
     count = np.zeros(N, np.int32)
     ev_time = np.empty(N)
     ev_kind = np.empty(N, np.int8)
     col_partner = np.full(N, -1, np.int32)
     col_pcount = np.zeros(N, np.int32)
-    heap = np.empty(N, np.int32)
-    hkey = np.empty(N)
-    hpos = np.empty(N, np.int32)
+    nb = 1 << max(int(math.ceil(math.log2(N))), 4)  # calendar buckets: ~1 per disc
+    cnx = np.empty(N + nb + 2, np.int32)
+    cpv = np.empty(N + nb + 2, np.int32)
+    cal = np.zeros(2, np.int64)
     cnt = np.empty(lc * lc)
     us = np.empty((lc * lc, 2))
     cell_of = np.empty(N, np.int32)
     zbuf = np.empty((N, 2))
     _predict_all(0.0, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box, sig2, s2)
     counts[_C_PRED] += N
-    _heapify(heap, hkey, hpos, ev_time)
+    # bucket width: a lap of nb buckets spans twice the mean time to the discs' next events (~1
+    # pending event per bucket near the present, most events within the lap)
+    horizon = 0.0
+    nf = 0
+    for p in range(N):
+        finite = math.isfinite(ev_time[p])
+        horizon += ev_time[p] if finite else 0.0
+        nf += 1 if finite else 0
+    horizon = horizon / nf if horizon > 0.0 else 1.0
+    inv_w = nb / (2.0 * horizon)
+    _cal_build(cnx, cpv, cal, inv_w, ev_time, 0.0)
     kicks_on = xi0 > 0.0 and (kick_rate > 0.0 or kick_mode == 1)
     if not kicks_on:
         next_kick = math.inf
     n_log = 0
-    cap_log = log.shape[0]
+    cap_log = log.shape[0] - 1  # the last row: scratch (``_collision``)
     on = prof.shape[0] > 0
     c0 = np.int64(0)
     c1 = np.int64(0)
@@ -664,16 +696,12 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
         while True:
             if on:
                 c0 = _cycles()
-            i = heap[0]
-            te = hkey[0]
-            # the next event's disc is most likely one of the root's children: fetch their rows and
-            # lists while this event runs (no result changes; benchmarks/ed/lists_prototypes.md)
-            for c in range(1, min(5, N)):
-                dq = np.int64(heap[c])
-                _prefetch(rows, dq, 0)
-                _prefetch(rows, dq, 4)
-                _prefetch(nl, dq, 0)
-                _prefetch(col_partner, dq, 0)
+            i, te, found = _cal_first(cnx, cal, ev_time, N, nb)
+            while not found:
+                if _cal_new_lap(cnx, cpv, cal, inv_w, ev_time):
+                    i, te, found = _cal_first(cnx, cal, ev_time, N, nb)
+                else:
+                    i, te, found = 0, math.inf, True  # no event before t = inf
             p1 = -1
             p2 = -1
             if next_kick <= te and next_kick < t_target:
@@ -705,7 +733,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                     counts[_C_KICK] += 1
                     ptype = _P_KICK
                     # the next kick's pair is known now (the stream's next word): fetch its discs'
-                    # rows, lists and heap slots while the events before it run
+                    # rows, lists and calendar links while the events before it run
                     z2 = _word(base, counter)
                     qi = np.int64(((z2 >> np.uint64(32)) * np.uint64(N)) >> np.uint64(32))
                     qj = np.int64(((z2 & np.uint64(0xFFFFFFFF)) * np.uint64(N - 1)) >> np.uint64(32))
@@ -715,7 +743,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                         _prefetch(rows, dq, 4)
                         _prefetch(nl, dq, 0)
                         _prefetch(nn, dq, 0)
-                        _prefetch(hpos, dq, 0)
+                        _prefetch(cpv, dq, 0)
                         _prefetch(count, dq, 0)
                         _prefetch(anc, dq, 0)
                 else:
@@ -737,7 +765,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                         vel[p, 1] += amp * (zbuf[p, 1] - my)
                         count[p] += 1
                     _predict_all(t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box, sig2, s2)
-                    _heapify(heap, hkey, hpos, ev_time)
+                    _cal_build(cnx, cpv, cal, inv_w, ev_time, t)
                     counts[_C_PRED] += N
                     counts[_C_REBUILD] += 1
                     counts[_C_KICK] += N
@@ -766,17 +794,17 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                 _move(i, t, pos, vel, tl)
                 counts[_C_LIST] += 1
                 ptype = _P_LIST
-                if _rebuild(i, pos, anc, acell, nl, nn, ahead, anxt, aprv, Ma, aell, box, rl2):
+                if _rebuild(i, pos, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
                     p1 = i
                 else:
                     # a list would overflow (not seen at the default room): every disc re-anchored,
                     # every list anew with twice the room (a room the lists just outgrew would
                     # fit the fresh anchors and overflow again)
-                    nl = _relist_all(t, pos, vel, tl, anc, acell, np.empty((N, 2 * (nl.shape[1] - 1) + 1), np.int32),
-                                     nn, ahead, anxt, aprv, Ma, aell, box, rl2)
+                    nl = _relist_all(t, pos, vel, tl, anc, np.empty((N, 2 * (nl.shape[1] - 1) + 1), np.int32), nn, anxt,
+                                     aprv, Ma, aell, box, rl2)
                     _predict_all(t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box,
                                  sig2, s2)
-                    _heapify(heap, hkey, hpos, ev_time)
+                    _cal_build(cnx, cpv, cal, inv_w, ev_time, t)
                     counts[_C_PRED] += N
                     counts[_C_REBUILD] += 1
             # the discs whose trajectories (or lists) changed predict their next events
@@ -786,11 +814,11 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                     _predict(d, t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box, sig2, s2)
                     if on:
                         c1 = _cycles()
-                    _heap_update(heap, hkey, hpos, ev_time, d)
+                    _cal_update(cnx, cpv, cal, inv_w, ev_time, N, nb, d)
                     counts[_C_PRED] += 1
                     if on:
-                        prof[_P_HEAP, 0] += _cycles() - c1
-                        prof[_P_HEAP, 1] += 1
+                        prof[_P_CAL, 0] += _cycles() - c1
+                        prof[_P_CAL, 1] += 1
             if on:
                 prof[ptype, 0] += _cycles() - c0
                 prof[ptype, 1] += 1
@@ -874,8 +902,10 @@ def min_distance(pos, box):
 SKIN = 0.4
 
 #: first room of a neighbour list (discs); a list that would overflow makes every list rebuilt
-#: with twice the room (counted as a full rebuild). At phi = 0.34 lists hold ~5 discs, at most ~15
-LIST_ROOM = 24
+#: with twice the room (counted as a full rebuild). At phi = 0.34 lists hold ~6 discs, at most ~12
+#: (none overflowed in 20 time units at N = 11025); room + 1 int32 = 64 bytes, one cache line a
+#: list: 1.04x faster than a room of 24 (benchmarks/ed/README.md)
+LIST_ROOM = 15
 
 
 def skin_radius(N: int, box: float, sigma: float) -> float:
@@ -917,8 +947,9 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     N = pos.shape[0]
     K = len(targets)
     out = {"T_tr": np.empty(K), "T_rot": np.empty(K), "T_tr_local": np.empty(K), "collisions": np.empty(K, np.int64)}
-    if log is None:
-        log = np.zeros((0, LOG_COLUMNS))
+    # the kernel's log has one more row, a scratch row that takes the collisions not logged
+    cap = 0 if log is None else len(log)
+    klog = np.zeros((cap + 1, LOG_COLUMNS))
     if profile is None:
         profile = np.zeros((0, 2), np.int64)
     s = skin_radius(N, box, sigma) if skin is None else float(skin)
@@ -940,8 +971,10 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
                            float(mass), float(q), float(r_n), float(rtm), float(mu), float(tc), float(xi0),
                            float(kick_rate), int(kick_mode), float(kick_dt), np.uint64(base), np.uint64(counter),
                            float(next_kick), int(local_cells), counts, stats, out["T_tr"], out["T_rot"],
-                           out["T_tr_local"], out["collisions"], log, profile, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
+                           out["T_tr_local"], out["collisions"], klog, profile, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
     pos[order], vel[order], w[order], age[order] = ps, vs, ws, ags
-    n_log = min(int(counts[0]) - n0, len(log))
-    log[:n_log, 0:2] = order[log[:n_log, 0:2].astype(np.int64)]
+    n_log = min(int(counts[0]) - n0, cap)
+    if n_log > 0:
+        log[:n_log] = klog[:n_log]
+        log[:n_log, 0:2] = order[klog[:n_log, 0:2].astype(np.int64)]
     return out, int(counter), float(nk)
