@@ -35,30 +35,57 @@ contact delivers the tangential impulse of the hard-sphere rule, in proportion t
 
     J_t* = lambda (1 + r_n) m_eff g_n0,    lambda = -2 eta g_ct0 / ((1 + r_n) g_n0),
 
-fixed at first touch from the approach velocities (g_n0 > 0, g_ct0, resolved on the normal the
-pair will have at its largest overlap, ``_impulse_ratio``), with the rule's r_t = min(r_t^C, r_t^m),
+fixed at first touch from the approach velocities (g_n0 > 0, g_ct0, resolved on the normal at
+touch, ``_impulse_ratio``), with the rule's r_t = min(r_t^C, r_t^m),
 eta = q (1 + r_t) / (2 (1 + q)) (``roughgas.collision``); at mu = inf J_t* = -(1 + r_t^m) m_t g_ct0
 whatever g_n0, on the Coulomb branch (r_t = r_t^C) |J_t*| = mu (1 + r_n) m_eff g_n0. The history
 slot holds what is left of it, R (R = J_t* at touch), and each step applies
 
-    F_t = s lambda_k F_n,    lambda_k = clip(R / max(J_rem + F_n dt / 2, F_n dt), -mu, mu),
+    F_t = s lambda_k F_n,    lambda_k = clip(R / max((1 - DELIVERY_MARGIN)(J_rem + F_n dt / 2), F_n dt), -mu, mu),
 
-J_rem the normal impulse the pulse still delivers from the present (delta, g_n), predicted in
-closed form for the spring-dashpot with the orbiting pair's centrifugal acceleration g_t^2 / |r|
-(``_remaining_normal_impulse``): in a head-on collision lambda_k = lambda at every step; at
-grazing incidence the pulse is shorter than the spring-dashpot alone would make it, and lambda_k
-follows, so the whole J_t* is delivered (an impulse tied to J_n, J_t = lambda J_n, carried the
-normal law's grazing error of r_n, 0.04 at 85 deg, into r_t). A sample exceeding J_rem is the
-last and delivers all of R; |F_t| <= mu F_n at every step. Where R needs more than mu F_n (a
-sliding contact whose normal pulse falls short of the rule's (1 + r_n) m_eff g_n0, its r_n' < r_n
-at grazing incidence), the applied normal force is raised by the factor |R| / (mu J_rem) (capped
-at 1 + NORMAL_BOOST (1 - r_n): none for r_n = 1, mu = inf or mu = 0), so that J_t = mu J_n still
-holds step by step. R = 0 for mu = 0, r_t = -1 or a contact that starts without approach
-(g_n0 <= 0); a smooth or an elastic perfectly rough pair (r_n = 1) has no boost, so the
-conservative limits are the plain spring with the rule's tangential impulse. An isolated
-binary collision thus returns the rule's g_ct' up to the prediction of the apse normal and of
-J_rem (O(dt^2) and O((g t_n / d)^2); benchmarks/contact/rt_grid: within 0.0063 of the rule at
-every angle 0-85 deg at the default numerics).
+J_rem the normal impulse the pulse still delivers from the present (delta, g_n), in closed form
+for the free spring-dashpot (``_remaining_normal_impulse``; exact here, see the co-rotation force
+below). A sample exceeding the denominator is the last and delivers all of R; the margin (0.1)
+delivers R slightly ahead of the pulse, so that where the Coulomb cap binds (lambda = +-mu)
+J_t = mu J_n holds step by step instead of losing impulse to the clip; |F_t| <= mu F_n at every
+step. R = 0 for mu = 0, r_t = -1 or a contact that starts without approach (g_n0 <= 0).
+
+The co-rotation force (``_co_rotation_force``). A pair in contact orbits, at the rate
+Omega = -g_t / |r| (g_t = g . t, the centres' tangential relative velocity). In the pair's
+co-rotating frame its relative motion feels the centrifugal acceleration g_t^2 / |r|, which
+shortens the spring-dashpot's pulse at grazing incidence so that it dissipates less than the rule
+(r_n' = r_n + 0.045 at 85 deg, r_n = 0.5, g t_n / d = 0.02; +0.11 at 88: the pulse ends early), and
+the Coriolis acceleration, which turns the slip by -Omega g_n (the rule resolved at any one normal
+misses it by ~ g_n g_t t_n / d). The impulse_ratio law adds, on the relative coordinate r = r_j - r_i
+(velocity u = -g), the force
+
+    F_co = m_eff Omega z x u:   m_eff g_t^2 / |r| attracting along n,   m_eff g_t g_n / |r| along t,
+
+acting on the centres (no torque) while the discs overlap, weighted at touch and separation as the
+dashpot's onset. It cancels both terms: the overlap follows the head-on oscillator at every impact
+angle (the pulse lasts t_n, J_n = (1 + r_n) m_eff g_n0 up to the time step's error, J_rem is the
+free oscillator's), and the slip changes only by the tangential law's force. A binary collision
+is then the rule's collision at the touch normal, carried round by the angle the pair orbits
+during the contact: in the pair's frame (incoming on the touch normal, outgoing on the separation
+normal) g_n' = -r_n g_n and g_ct' = -r_t g_ct. F_co . u = 0: it does no work, in any
+configuration, so it changes none of the energy statements below. Its t component has a torque
+|r| F about the pair's centre, so it changes the orbital angular momentum during a contact; the
+outcome in the pair's frame is the rule's, which conserves the total (a rotation by the orbit angle
+preserves r x u), and the net change of the total angular momentum (orbital + spins) per binary
+collision is the time step's error: on the rt_grid cases at most 1.4e-4 m_eff |g| d at the default
+numerics, 8e-6 with 80 steps per contact (the law's previous form: 5.0e-3, at 80 steps too). It is not a contact force: the
+friction cap and the impulse ratio refer to the spring-dashpot's F_n >= 0. (The frame: -g_n' / g_n
+in the pair's frame is the ratio of d|r|/dt at separation and at touch, the two instants at which
+the discs touch, with no choice of normal; for a smooth pair it equals the energy restitution
+sqrt(1 - dE / (m_eff g_n0^2 / 2)) exactly. The law's previous form resolved the rule at the apse
+normal, raised the normal force of sliding contacts to make up the pulse's shortfall and had no
+co-rotation force: r_n off by 0.065 at 85 deg in this frame, slip by 0.074; an orbit attraction
+alone, without the Coriolis term, does work when the tangential force changes g_t and made
+near-elastic rough grazing collisions gain up to 1e-3 of their energy.) Binary collisions
+(benchmarks/contact/rt_grid, pair's frame, default numerics): slip within 0.0097 of the rule and
+r_n within 0.0055 at every angle 0-80 deg (0.0090 at 85), both the spring-dashpot's time-step
+error (velocity Verlet: r_n' 0.0054 low head-on at r_n = 0.5, 20 steps), which the Coulomb branch
+carries through J_t = mu J_n; with 80 steps at the same t_n 0.0004 and 0.0010.
 
 s < 1 only in contacts that are not binary (three discs, enduring contacts, slip changed by
 another contact). The kick I = F_t dt of one step changes the pair's kinetic energy by
@@ -71,20 +98,6 @@ L = sqrt(2 max(H, 0) / m_t), the kick is scaled down (s) so that the slip it lea
 direction is at most (1 - BRAKE_FRACTION) p + L when braking and sqrt(p^2 + L^2) otherwise:
 beyond zero the slip energy m_t p^2 / 2 grows only out of the budget, and a contact whose
 budget is spent brakes at most a quarter of its slip per step.
-
-Slip changed from outside. Q = H - (R g_ct + R^2 / (2 m_t)), the budget less the work the rest R
-will do on the present slip, does not change under a contact's own kicks, however R is split. A
-slip change from outside the pair, d_out (another contact's kick on one of the discs), moves it by
--R d_out: without a response the contact would end holding budget it never returns (dissipated
-when it opens) or be cut where its plan needs more than the budget; the budget rectifies such
-changes of either sign into a loss. So each step R is re-solved to keep Q: the final slip
-p_f = g_ct + R / m_t becomes sign(p_f) sqrt(p_f^2 - 2 d_out R / m_t) (0 where the root is
-imaginary). d_out is measured exactly from one more number per contact, the slip its own last kick
-left (kept in the pair's ``trial`` history slot, which this law does not otherwise use): the slip
-now less that one, less the turning of the tangent under the half-step velocity,
-g . (t_now - t_before) (t_before from r_ij + g dt; the pair's own normal kick has no part on the
-old tangent). In a binary collision d_out = 0 to round-off, so binary collisions are unchanged
-(benchmarks/contact/rt_grid: the same numbers to 1e-15).
 Hence
 
 - an isolated contact is never cut in the limit dt -> 0 (its work reaches W* exactly when
@@ -93,20 +106,16 @@ Hence
   the tangential forces (max(H, 0) is the energy a contact has taken from the slip and may
   return, up to r_t^2 of the approach slip energy; when a contact opens its leftover budget is
   dissipated), and no contact ever does net positive tangential work (W <= 0), in any
-  configuration (re-solving R changes the plan, not the budget's cap). Two approximations remain,
-  both of order 1 / (steps per contact): dW counts a contact's own kick, not the cross terms with
-  other kicks on the same disc in the same step; and at a full step velocity Verlet's velocities
-  hold half of the last kick while H is charged for all of it, so E* sampled there carries an
-  offset of up to one kick's work. Measured (``benchmarks/contact/elastic_loss.py``: the elastic
-  rough gas of ``tests/test_simulate.py``, r_n = r_t^m = 1, mu = inf, phi = 0.34, 44 collisions
-  per particle, E* split into its parts): the law loses 0.6% of the energy (about 1e-4 of a
-  colliding pair's energy per collision, a binary collision's own loss at these numerics); without
-  the re-solving of R it lost 3.9-4.9%, 3.7% of it budget left behind by the 4% of contacts that
-  are not binary. An undriven elastic rough gas at phi = 0.6 (``tests/test_impulse_ratio.py``)
-  ends within 1.3e-4 of its start (was -1.02e-2) and never rises above it by more than 4.4e-3
-  (the one-kick offset); the Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E* never rises
-  between samples; a hand-built three-disc event never rises above its start.
-  ``integrator.energy`` reports max(H, 0) as the tangential part of the elastic energy.
+  configuration. Two approximations remain, both of order 1 / (steps per contact): dW counts
+  a contact's own kick, not the cross terms with other kicks on the same disc in the same
+  step; and at a full step velocity Verlet's velocities hold half of the last kick while H is
+  charged for all of it, so E* sampled there carries an offset of up to one kick's work
+  (measured: an undriven elastic rough gas at phi = 0.6 never rises above its start by more
+  than 3.8e-3 and keeps E* within 1.23e-2, ending at -1.06e-2 (a loss: the budget's cuts in
+  contacts that are not binary), where the Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E*
+  never rises between samples; a hand-built three-disc event never rises above its start;
+  ``tests/test_impulse_ratio.py``). ``integrator.energy`` reports max(H, 0) as the
+  tangential part of the elastic energy.
 
 Tangential, ``tangential_model = "cundall_strack"`` (LAMMPS/DEM codes' spring, kept for
 comparisons): a scalar spring displacement xi along t per contact, started at
@@ -196,14 +205,13 @@ BUDGET_SLACK = 0.1
 #: the tests measured no difference from braking fully (the known cross-term limitation of the
 #: module docstring is not cured by it).
 BRAKE_FRACTION = 0.25
-#: impulse_ratio: the normal force of a sliding contact may be raised by at most NORMAL_BOOST (1 - r_n)
-#: of itself to deliver the rule's Coulomb impulse (module docstring). A binary contact needs a few
-#: percent at grazing incidence (its pulse falls 2-4% short at r_n = 0.5, 85 deg). The extra normal
-#: impulse, at most B (1 - r_n)(1 + r_n) m_eff g_n0 (B = NORMAL_BOOST), acting on a pair receding at
-#: most at r_n g_n0 adds at most B (1 - r_n^2) r_n m_eff g_n0^2 = 2 B r_n of the dashpot's loss
-#: (1 - r_n^2) m_eff g_n0^2 / 2: with B = 0.5 a boosted binary contact still dissipates, and the boost
-#: vanishes with the dissipation (r_n = 1).
-NORMAL_BOOST = 0.5
+#: impulse_ratio: R is divided over (1 - DELIVERY_MARGIN) of the normal impulse still to come, so it is
+#: delivered slightly ahead of the normal pulse (the last samples deliver what is left). Where the
+#: Coulomb cap binds (|J_t*| = mu J_n*: lambda = +-mu at touch) exact proportional delivery lost
+#: impulse to every step's fluctuation of the predicted J_rem above the time-stepped one (clipped at
+#: mu, never recovered: slip error 0.018 at mu = 0.5, 35 deg); with the margin the cap binds
+#: throughout, J_t = mu J_n step by step (measured 0.010; 0.05 gave the same, 0.02 0.015).
+DELIVERY_MARGIN = 0.1
 
 #: Smallest normal restitution accepted: r_n -> 0 needs infinite damping (zeta ~ 1 / (2 sqrt(r_n))).
 MIN_NORMAL_RESTITUTION = 1e-3
@@ -291,8 +299,10 @@ class ContactLaw(eqx.Module):
             ``tangential_model``.
         no_tangential_force: static: True for an impulse_ratio law (compiled_model) whose every
             element has r_t^m = -1 or mu = 0. Its tangential impulse J_t* is then zero at every
-            touch, so R, F_t and H stay exact zeros and the normal boost is 1: ``pair_forces``
-            skips the law (same results; the smooth peer scene paid 1.48x the spring for it).
+            touch, so R, F_t and H stay exact zeros: ``pair_forces`` skips the tangential law and
+            applies only the normal and co-rotation forces (same results up to round-off, the
+            forces' last bit where XLA contracts the sums differently; the smooth peer scene paid
+            1.48x the spring for the full law).
             Left None it is derived from concrete fields (False when traced); given True, the
             fields must allow it. The spring keeps its force-free displacement xi, so it is
             never set there.
@@ -478,7 +488,7 @@ class PairForces(eqx.Module):
         overlap: delta = 2a - |r_ij| [length] (<= 0 when apart; exactly 0 for padding).
         normal_trial: the pair's second history slot: cundall_strack, k_n delta + gamma_n g_n
             before clipping [force] (its sign change locates the end of the force pulse);
-            impulse_ratio, the slip its own kick leaves for the next step [velocity] (0 where no
+            impulse_ratio, the slip its own kicks leave for the next step [velocity] (0 where no
             rest R is left; module docstring: slip changed from outside).
         new_contact: in contact now, not at the previous step (a collision starts).
     """
@@ -492,97 +502,74 @@ class PairForces(eqx.Module):
     new_contact: jnp.ndarray
 
 
-def _apse_time(law: ContactLaw):
-    """t_f / 2 = Theta(zeta) / (2 w0): time from first touch to the largest overlap [time] (traced).
-
-    (For zeta < 1, delta(t) ~ exp(-beta t) sin(w_d t) peaks at tan(w_d t) = w_d / beta, i.e. at
-    half the force pulse; for zeta >= 1 the same expression is used as an estimate.)
-    """
-    m_eff = 0.5 * law.mass
-    w0 = jnp.sqrt(law.normal_stiffness / m_eff)
-    zeta = law.normal_damping / (2.0 * m_eff * w0)
-    u = 1.0 - zeta**2
-    under = u > 1e-12
-    over = u < -1e-12
-    s = jnp.sqrt(jnp.where(under, u, 1.0))
-    so = jnp.sqrt(jnp.where(over, -u, 1.0))
-    theta = jnp.where(
-        under,
-        2.0 * jnp.arctan2(s, zeta) / s,
-        jnp.where(over, 2.0 * jnp.arctanh(jnp.minimum(so / jnp.where(over, zeta, 2.0), 1.0 - 1e-16)) / so, 2.0),
-    )
-    return 0.5 * theta / w0
-
-
-def _remaining_normal_impulse(law: ContactLaw, overlap, g_n, f_n, a_c):
+def _remaining_normal_impulse(law: ContactLaw, overlap, g_n, f_n):
     """Normal impulse the clipped spring-dashpot still delivers from (delta, delta' = g_n) [impulse].
 
-    The pair's radial motion m_eff delta'' = -k_n delta - gamma_n delta' - m_eff a_c, with
-    a_c = g_t^2 / |r| the centrifugal acceleration of the orbiting pair (held at its present
-    value: it shortens grazing pulses), runs until F_n = k_n delta + gamma_n delta' = 0, at s_e
-    from now; the impulse is m_eff (g_n - delta'(s_e)) - m_eff a_c s_e. With y = delta + a_c / w0^2
-    the motion is the free oscillator: w0^2 = k_n / m_eff, beta = gamma_n / (2 m_eff),
-    y(s) = exp(-beta s) (y0 c(s) + (g_n + beta y0) e(s)), y'(s) = exp(-beta s) (g_n c(s) -
-    (beta g_n + w0^2 y0) e(s)), where c = cos(w s), e = sin(w s) / w with w^2 = w0^2 - beta^2
-    (cosh, sinh for w^2 < 0; 1, s at w = 0), and F_n / m_eff = w0^2 y + 2 beta y' - a_c. s_e: the
-    root without a_c (closed form: e / c = -T / S below) and two Newton steps. From first touch
-    at a_c = 0 it gives (1 + r_n) m_eff v0. 0 where F_n = 0.
+    The radial motion of an impulse_ratio contact is the free damped oscillator
+    m_eff delta'' = -k_n delta - gamma_n delta' (the co-rotation force cancels the orbiting pair's
+    centrifugal acceleration, ``_co_rotation_force``), which runs until F_n = k_n delta + gamma_n delta' = 0,
+    at s_e from now; the impulse is m_eff (g_n - delta'(s_e)). With w0^2 = k_n / m_eff,
+    beta = gamma_n / (2 m_eff), w^2 = w0^2 - beta^2, c = cos(w s), e = sin(w s) / w (cosh, sinh for
+    w^2 < 0; 1, s at w = 0): delta'(s) = exp(-beta s) (g_n c - (beta g_n + w0^2 delta) e), and
+    F_n(s) / m_eff = exp(-beta s) (T c + S e) with T = w0^2 delta + 2 beta g_n,
+    S = (w0^2 - 2 beta^2) g_n - beta w0^2 delta, so s_e solves e / c = -T / S in closed form. From
+    first touch (delta = 0, g_n = v0) it gives (1 + r_n) m_eff v0. 0 where F_n = 0.
     """
     m_eff = 0.5 * law.mass
     w0sq = law.normal_stiffness / m_eff
     beta = law.normal_damping / (2.0 * m_eff)
     wsq = w0sq - beta**2
-    y0 = overlap + a_c / w0sq
-    tt = w0sq * y0 + 2.0 * beta * g_n
-    ss = (w0sq - 2.0 * beta**2) * g_n - beta * w0sq * y0
+    tt = w0sq * overlap + 2.0 * beta * g_n
+    ss = (w0sq - 2.0 * beta**2) * g_n - beta * w0sq * overlap
     scale = 1e-9 * w0sq
     under = wsq > scale
     over = wsq < -scale
     w = jnp.sqrt(jnp.where(under, wsq, 1.0))
     kap = jnp.sqrt(jnp.where(over, -wsq, 1.0))
-
-    def ce(t):
-        c = jnp.where(under, jnp.cos(w * t), jnp.where(over, jnp.cosh(kap * t), 1.0))
-        e = jnp.where(under, jnp.sin(w * t) / w, jnp.where(over, jnp.sinh(kap * t) / kap, t))
-        return c, e
-
-    def motion(t):
-        c, e = ce(t)
-        k = jnp.exp(-beta * t)
-        y = k * (y0 * c + (g_n + beta * y0) * e)
-        yd = k * (g_n * c - (beta * g_n + w0sq * y0) * e)
-        return y, yd
-
     # underdamped: w s = atan2(T w, -S), in (0, pi) while T > 0
     s_u = jnp.arctan2(tt * w, -ss) / w
     # overdamped: tanh(kappa s) / kappa = -T / S (S < 0 once T > 0 along the slow mode)
     x = jnp.where(ss < 0, -tt * kap / jnp.where(ss < 0, ss, -1.0), 1.0)
     s_o = jnp.arctanh(jnp.clip(x, 0.0, 1.0 - 1e-15)) / kap
     s_c = jnp.where(ss < 0, -tt / jnp.where(ss < 0, ss, -1.0), 0.0)
-    s0 = jnp.where(under, s_u, jnp.where(over, s_o, s_c))
-    s_e = s0
-    for _ in range(2):
-        y, yd = motion(s_e)
-        f = w0sq * y + 2.0 * beta * yd - a_c
-        df = (w0sq - 4.0 * beta**2) * yd - 2.0 * beta * w0sq * y
-        s_e = jnp.clip(s_e - f / jnp.where(df < 0, df, -1.0), 0.0, s0)
-    _, v_end = motion(s_e)
-    return jnp.where(f_n > 0, jnp.maximum(m_eff * (g_n - v_end - a_c * s_e), 0.0), 0.0)
+    s_e = jnp.where(under, s_u, jnp.where(over, s_o, s_c))
+    c = jnp.where(under, jnp.cos(w * s_e), jnp.where(over, jnp.cosh(kap * s_e), 1.0))
+    e = jnp.where(under, jnp.sin(w * s_e) / w, jnp.where(over, jnp.sinh(kap * s_e) / kap, s_e))
+    v_end = jnp.exp(-beta * s_e) * (g_n * c - (beta * g_n + w0sq * overlap) * e)
+    return jnp.where(f_n > 0, jnp.maximum(m_eff * (g_n - v_end), 0.0), 0.0)
+
+
+def _co_rotation_force(law: ContactLaw, g_t, g_n, dist, overlap, weight, contact, dt):
+    """The impulse_ratio contact's co-rotation force on i, (along n, along t) [force] (module docstring).
+
+    On the relative coordinate r = r_j - r_i (velocity u = -g) it is F = m_eff Omega z x u with
+    Omega = -g_t / |r| the rate at which the pair orbits: along n the attraction m_eff g_t^2 / |r|,
+    which cancels the orbiting pair's centrifugal acceleration in its radial motion, along t
+    m_eff g_t g_n / |r|, which cancels the Coriolis term of its tangential motion. F . u = 0: it does no
+    work. It jumps at touch and at separation, so the first sample is weighted as the dashpot's
+    (``weight``, u + 1/2) and a sample after which the overlap ends within the step (s = delta /
+    (-g_n dt) < 1, on the straight line) by s + 1/2; both components by the same factor, so each
+    sample stays work-free.
+    """
+    s = jnp.where(g_n < 0, overlap / jnp.where(g_n < 0, -g_n * dt, 1.0), 2.0)
+    w = weight * jnp.where(s < 1.0, s + 0.5, 1.0)
+    c = jnp.where(contact, w * 0.5 * law.mass * g_t / dist, 0.0)
+    return c * g_t, -c * g_n
 
 
 def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, lam_prev, h_prev,
-                   dt, overlap, g_n, g, slip_prev):
-    """F_t, R (tangential impulse still to deliver) and H of the impulse_ratio law for one step,
-    and the factor its normal force is raised by (module docstring).
+                   dt, overlap, g_n, slip_prev, co_t):
+    """F_t, R (tangential impulse still to deliver) and H of the impulse_ratio law for one step
+    (module docstring).
 
     R = J_t* and H are set at first touch from the half-step (pre-contact) velocities, resolved
-    on the normal the pair will have at its largest overlap (the apse, half the force pulse
-    after first touch, estimated on straight lines): a contact turns its normal by
-    ~ g_t t_n / d, and the hard-sphere rule the soft collision is compared with lives in the
-    apse frame (the pulse is symmetric about it; first-touch velocities would put r_t 0.07
-    low at 85 deg, g t_n / d = 1e-3). The kick I = lambda_k F_n dt is scaled by s in [0, 1] so
-    that its work dW = I g_ct + I^2 / (2 m_t) stays within max(H, 0). ``g`` is v_i - v_j at the
-    new time (the dashpot's), whose tangential part sets the centrifugal g_t^2 / |r|.
+    on the normal at touch (u dt before this step, on the straight line): with the co-rotation
+    force (``_co_rotation_force``) the contact is the rule's collision at that normal, carried
+    round by the orbit. The kick I = lambda_k F_n dt is scaled by s in [0, 1] so that its work
+    dW = I g_ct + I^2 / (2 m_t) stays within max(H, 0). R is re-solved against slip changes from
+    outside the pair, measured with ``slip_prev``, the slip the pair's own last kicks left (its
+    tangential kick and ``co_t``, the co-rotation force's part along t); returns also that slip for
+    the next step.
     """
     from .collision import CollisionRule, tangential_coupling, tangential_restitution
 
@@ -590,13 +577,8 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     r_n = law.rule_normal_restitution
     m_t = q * 0.5 * law.mass / (1.0 + q)
     rule = CollisionRule(r_n, law.rule_max_tangential_restitution, law.friction, q)
-    # relative position at the apse on straight lines: r_ij - g tau, tau from now (touch was u dt ago)
-    tau = jnp.maximum(_apse_time(law) - u * dt, 0.0)
-    # no later than the straight-line closest approach (grazing passages shorter than the pulse)
-    gg = jnp.sum(g_half * g_half, axis=-1)
-    t_close = jnp.where(gg > 0, jnp.sum(r_ij * g_half, axis=-1) / jnp.where(gg > 0, gg, 1.0), 0.0)
-    tau = jnp.minimum(tau, jnp.maximum(t_close, 0.0))
-    r_a = r_ij - g_half * tau[..., None]
+    # relative position at touch, u dt ago on the straight line
+    r_a = r_ij + g_half * (u * dt)[..., None]
     d_a = jnp.sqrt(jnp.maximum(jnp.sum(r_a * r_a, axis=-1), 1e-300))
     n_a = r_a / d_a[..., None]
     t_a = jnp.stack([-n_a[..., 1], n_a[..., 0]], axis=-1)
@@ -622,16 +604,15 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     j_t = lam0 * (1.0 + r_n) * m_eff * g_n0
     rest = jnp.where(new, jnp.where(approach, j_t, 0.0), lam_prev)
     # slip changed from outside since the last step (another contact on a disc): the slip now less
-    # the one this contact's own last kick left (slip_prev) and less the turning of the tangent under
-    # the half-step velocity, g . (t_now - t_before) (exact: the slip then plus the last kick resolved
-    # on the old tangent, where the pair's own normal kick has no part, plus this term)
+    # the one this contact's own last kicks left (slip_prev) and less the turning of the tangent under
+    # the half-step velocity, g . (t_now - t_before) (exact: the slip then plus the last kicks resolved
+    # on the old tangent, where the pair's own normal force has no part, plus this term)
     r_b = r_ij + g_half * dt  # the last step's relative position (the drift is exact)
     n_b = r_b / jnp.sqrt(jnp.maximum(jnp.sum(r_b * r_b, axis=-1), 1e-300))[..., None]
     t_b = jnp.stack([-n_b[..., 1], n_b[..., 0]], axis=-1)
     n_k = r_ij / jnp.sqrt(jnp.maximum(jnp.sum(r_ij * r_ij, axis=-1), 1e-300))[..., None]
     t_k = jnp.stack([-n_k[..., 1], n_k[..., 0]], axis=-1)
-    turn = jnp.sum(g_half * (t_k - t_b), axis=-1)
-    d_out = g_ct_half - slip_prev - turn
+    d_out = g_ct_half - slip_prev - jnp.sum(g_half * (t_k - t_b), axis=-1)
     # Q = H - (R p + R^2 / (2 m_t)), the budget less the work R will do on the slip p, does not change
     # under the contact's own kicks (however R is split) and moves by -R d_out under an outside change:
     # R is re-solved to keep Q, so the contact still ends having done its planned work (an elastic
@@ -642,20 +623,12 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     # (only where d_out is more than round-off: a binary collision keeps its R bit for bit)
     outside = jnp.abs(d_out) > 1e-9 * (jnp.abs(g_ct_half) + jnp.abs(p_plan))
     rest = jnp.where(contact & ~new & (rest != 0) & outside, m_t * (p_f - g_ct_half), rest)
-    # this step's ratio: what is left over the normal impulse still to come, J_rem (from the
-    # oscillator's state, ``_remaining_normal_impulse``) plus half of this sample (velocity Verlet
-    # applies it for dt centred on now); a sample that exceeds it is the last and delivers all of R
-    r2 = jnp.maximum(jnp.sum(r_ij * r_ij, axis=-1), 1e-300)
-    g_t = (r_ij[..., 0] * g[..., 1] - r_ij[..., 1] * g[..., 0]) / jnp.sqrt(r2)
-    j_rem = _remaining_normal_impulse(law, overlap, g_n, f_n, g_t**2 / jnp.sqrt(r2))
-    lam = rest / jnp.maximum(j_rem + 0.5 * f_n * dt, jnp.maximum(f_n * dt, 1e-300))
-    # where R needs more than mu F_n (a sliding contact whose normal impulse falls short of the
-    # rule's), the normal force is raised with it, by at most NORMAL_BOOST (1 - r_n)
-    mu_f = jnp.where(jnp.isinf(law.friction), 1.0, law.friction)
-    boost = jnp.where(jnp.isinf(law.friction) | (law.friction <= 0), 1.0,
-                      jnp.clip(jnp.abs(lam) / mu_f, 1.0, 1.0 + NORMAL_BOOST * (1.0 - r_n)))
+    # this step's ratio: what is left over (1 - DELIVERY_MARGIN) x the normal impulse still to come,
+    # J_rem (``_remaining_normal_impulse``) plus half of this sample (velocity Verlet applies it for
+    # dt centred on now); a sample that exceeds it is the last and delivers all of R
+    j_rem = _remaining_normal_impulse(law, overlap, g_n, f_n)
+    lam = rest / jnp.maximum((1.0 - DELIVERY_MARGIN) * (j_rem + 0.5 * f_n * dt), jnp.maximum(f_n * dt, 1e-300))
     lam = jnp.clip(lam, -law.friction, law.friction)
-    f_n = boost * f_n
     h = jnp.where(new, h0, h_prev)
     kick = lam * f_n * dt
     # slip along the kick before it (p < 0: the kick brakes) and the largest slip it may leave:
@@ -679,9 +652,9 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     f_t = s * lam * f_n
     rest = jnp.where(contact, rest - f_t * dt, 0.0)
     h = jnp.where(contact, h - work, 0.0)
-    # the slip this kick leaves for the next step (kept only while there is a rest to re-solve)
-    slip_next = jnp.where(contact & (rest != 0), g_ct_half + f_t * dt / m_t, 0.0)
-    return f_t, rest, h, boost, slip_next
+    # the slip this step's kicks leave for the next step (kept only while there is a rest to re-solve)
+    slip_next = jnp.where(contact & (rest != 0), g_ct_half + f_t * dt / m_t + co_t * dt / m_eff, 0.0)
+    return f_t, rest, h, slip_next
 
 
 def _cundall_strack(law: ContactLaw, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev, trial_prev,
@@ -752,30 +725,38 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
     f_n = jnp.where(contact, jnp.maximum(trial, 0.0), 0.0)
     trial = jnp.where(safe, trial, 0.0)
     model = law.compiled_model
+    if model != "cundall_strack":
+        # the co-rotation force (impulse_ratio): g_t is the centres' tangential relative velocity at the
+        # new time (the dashpot's)
+        g_t = jnp.where(safe, (r_ij[..., 0] * g[..., 1] - r_ij[..., 1] * g[..., 0]) / dist, 0.0)
+        co_n, co_t = _co_rotation_force(law, g_t, g_n, dist, overlap, weight, contact, dt)
     if law.no_tangential_force:  # impulse_ratio with J_t* = 0 in every element (ContactLaw): exact zeros
         zeros = jnp.zeros_like(overlap)
-        force = -f_n[..., None] * n
+        force = (co_n - f_n)[..., None] * n + co_t[..., None] * t
         return PairForces(force=force, torque=zeros, xi=zeros, budget=zeros, overlap=overlap, normal_trial=zeros,
                           new_contact=new)
     if model != "impulse_ratio":
         f_t_cs, xi_cs = _cundall_strack(law, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev,
                                         trial_prev, dt)
     if model != "cundall_strack":
-        f_t_ir, rest, h, boost, slip_next = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half,
-                                                           new, contact, xi_prev, budget_prev, dt, overlap, g_n, g,
-                                                           trial_prev)
+        f_t_ir, rest, h, slip_next = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new,
+                                                    contact, xi_prev, budget_prev, dt, overlap, g_n, trial_prev, co_t)
     if model == "cundall_strack":
-        f_t, xi, budget = f_t_cs, xi_cs, jnp.zeros_like(overlap)
-    elif model == "impulse_ratio":
-        f_t, xi, budget, f_n, trial = f_t_ir, rest, h, boost * f_n, slip_next
+        force = -f_n[..., None] * n + f_t_cs[..., None] * t
+        return PairForces(force=force, torque=radius * f_t_cs, xi=xi_cs, budget=jnp.zeros_like(overlap), overlap=overlap,
+                          normal_trial=trial, new_contact=new)
+    if model == "impulse_ratio":
+        f_t, xi, budget, trial = f_t_ir, rest, h, slip_next
     else:  # MIXED_MODELS: both laws evaluated, one selected per pair
         ratio = law.tangential_model == _IMPULSE_RATIO
         f_t = jnp.where(ratio, f_t_ir, f_t_cs)
         xi = jnp.where(ratio, rest, xi_cs)
         budget = jnp.where(ratio, h, 0.0)
-        f_n = jnp.where(ratio, boost * f_n, f_n)
         trial = jnp.where(ratio, slip_next, trial)
-    force = -f_n[..., None] * n + f_t[..., None] * t
+        co_n = jnp.where(ratio, co_n, 0.0)
+        co_t = jnp.where(ratio, co_t, 0.0)
+    # the torque is the tangential contact force's alone: the co-rotation force acts on the centres
+    force = (co_n - f_n)[..., None] * n + (f_t + co_t)[..., None] * t
     torque = radius * f_t
     return PairForces(force=force, torque=torque, xi=xi, budget=budget, overlap=overlap, normal_trial=trial,
                       new_contact=new)
