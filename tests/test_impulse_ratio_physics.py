@@ -46,6 +46,9 @@ else:
     N, DURATION = 500, 25.0
 T_0 = 7.3
 DSMC_SEEDS = 8
+#: soft runs per scene, averaged: one run of this N and window fluctuates by 3-4% in T_tr (8 seeds of
+#: the mu = 0.1 scene), as much as the 1% + 3 sigma bound allows
+SOFT_SEEDS = 3
 #: kicks so fine that DSMC's saw-tooth does not move R (0.1 moved R by ~1.3% at mu = 0.5)
 KICK_SAWTOOTH = 0.02
 
@@ -66,7 +69,8 @@ def _scenes():
     proto = {"protocol.initial_temperature": T_0, "protocol.initial_spin_temperature": float(np.mean(rs)) * T_0,
              "protocol.equilibration_time": 0.0, "protocol.duration": DURATION,
              "protocol.sample_interval": 0.25, "numerics.chunk_time": DURATION}
-    return [s.replace(**proto, **{"protocol.seed": 100 + k}) for k, s in enumerate(scenes)], 1.2 * max(t_cs)
+    return [s.replace(**proto, **{"protocol.seed": 100 + 10 * j + k}) for j in range(SOFT_SEEDS)
+            for k, s in enumerate(scenes)], 1.2 * max(t_cs)
 
 
 def _window_means(r, t_skip):
@@ -78,7 +82,9 @@ def _window_means(r, t_skip):
 @pytest.fixture(scope="module")
 def runs():
     scenes, t_skip = _scenes()
-    soft = sim.run_batch(scenes)  # one compilation for every scene (vmap)
+    soft = sim.run_batch(scenes)  # one compilation for every scene and seed (vmap)
+    n = len(GRID)
+    scenes, soft = scenes[:n], [soft[k::n] for k in range(n)]
     reps = [s.replace(**{"protocol.seed": 1000 * (k + 1) + j}) for k, s in enumerate(scenes) for j in range(DSMC_SEEDS)]
     hard = dsmc.run_batch(reps, kick_sawtooth=KICK_SAWTOOTH)
     hard = [hard[k * DSMC_SEEDS:(k + 1) * DSMC_SEEDS] for k in range(len(scenes))]
@@ -89,12 +95,13 @@ def runs():
 def test_finite_friction_steady_states_match_dsmc(runs):
     scenes, soft, hard, t_skip = runs
     rows = []
-    for s, a, reps in zip(scenes, soft, hard):
-        ta, ra = _window_means(a, t_skip)
+    for s, runs_s, reps in zip(scenes, soft, hard):
+        ta, ra = np.mean([_window_means(a, t_skip) for a in runs_s], axis=0)
         m = np.array([_window_means(b, t_skip) for b in reps])
         tb, rb = m.mean(axis=0)
         st, sr = m.std(axis=0, ddof=1)  # error of one run of this N and window
-        et, er = st * math.sqrt(1 + 1 / DSMC_SEEDS), sr * math.sqrt(1 + 1 / DSMC_SEEDS)
+        f = math.sqrt(1 / SOFT_SEEDS + 1 / DSMC_SEEDS)  # the soft mean's and the DSMC mean's
+        et, er = st * f, sr * f
         c = s.collision
         rows.append((c.friction, c.normal_restitution, c.max_tangential_restitution,
                      ta / tb - 1, et / tb, ra / rb - 1, er / rb))
@@ -106,4 +113,4 @@ def test_finite_friction_steady_states_match_dsmc(runs):
         assert 3 * et < 0.12 and 3 * er < 0.16, label  # still resolves the old law's 22% in R
         assert abs(dt) < 0.01 + 3 * et, label
         assert abs(dr) < 0.02 + 3 * er, label
-    assert all(r.info["tangential_model"] == "impulse_ratio" for r in soft)
+    assert all(r.info["tangential_model"] == "impulse_ratio" for runs_s in soft for r in runs_s)

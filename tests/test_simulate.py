@@ -87,12 +87,13 @@ def test_elastic_rough_gas_energy(rough):
     smooth gas above drifts by 2e-4 (velocity Verlet); a binary elastic rough collision at these
     numerics loses 1.0e-4 of the pair's energy (its r_t is 0.0015 low on average: the work budget
     cuts the last kicks of collisions whose r_t would come out above 1), ~1.5e-4 of a particle's
-    energy per collision per particle. Measured over 43 collisions per particle: -0.67% with the
-    default impulse_ratio law (1.6e-4 per collision per particle; before the law re-solved its
-    rest R against slip changes from other contacts -4.9%, 3.7% of it budget left behind by
-    contacts that are not binary), -3.4% with cundall_strack. Bound 1.5% (3.5e-4 per collision
-    per particle, about twice the binary collisions' loss): a regression of the tangential law in
-    contacts that are not binary shows. The loss must never turn into a gain.
+    energy per collision per particle. Measured over 44 collisions per particle: -0.49% with the
+    default impulse_ratio law (1.1e-4 per collision per particle; before the law re-solved its
+    rest R against slip changes from other contacts -3.15%, and -4.9% with the law's form before
+    the co-rotation force: budget left behind by the ~4% of contacts that are not binary),
+    -3.4% with cundall_strack. Bound 1.5% (3.4e-4 per collision per particle, about twice the
+    binary collisions' loss): a regression of the tangential law in contacts that are not
+    binary shows. The loss must never turn into a gain.
     Translational and rotational temperatures equipartition (T_tr = T_rot) within noise.
     """
     r = rough

@@ -20,11 +20,16 @@ work W(s = 1) - W(s_lift) with s_lift the scale that braking to zero and then p_
 lift) alone would allow, and ``cut_brake``, W(s_lift) - W(s), the BRAKE_FRACTION cap's (negative: it
 keeps slip energy out of H). A cut moves no energy out of E* by itself; it shapes what is left over.
 
-Variants (switches of ``_law``): the law as is; without the budget's clip (s = 1: measures whether
-the step errors are symmetric); with BRAKE_FRACTION = 1 (no brake cap); then the binary collisions
-over the gas's impact distribution (impact parameter uniform, collision-rate-weighted Maxwellian
-|g|, Maxwellian spins at T_rot = T_tr, the gas's t_n and steps) with the budget as is and with its
-clip disabled: the pair's energy change and the signed slip error against the rule.
+Variants (switches of ``_law``): the law as it is (``gas_law``); without its re-solving of R against
+slip changes from outside the pair (``gas_previous``: the law before it, whose loss this decomposes);
+that one without the budget's clip (s = 1: are the step errors symmetric?), with BRAKE_FRACTION = 1
+(no brake cap), with a cut kick's impulse dropped from R (``forfeit``), and with R re-solved every
+step so that its work is the budget (``energy_target``: Q = 0, no slack; conserves the gas but is
+ill-conditioned where the rule's final slip is small). Then binary collisions over the gas's impact
+distribution (impact parameter uniform, collision-rate-weighted Maxwellian |g|, Maxwellian spins at
+T_rot = T_tr, the gas's t_n and steps) with the budget as is and with its clip disabled: the pair's
+energy change and the signed r_t error against the rule (on the touch normal, the tests' frame at
+mu = inf: the rule's slip reversal there).
 
     PYTHONPATH=src nice -n 5 python benchmarks/contact/elastic_loss.py [variant ...]
 
@@ -66,10 +71,10 @@ _ORIGINAL = contact._impulse_ratio
 
 
 def _law(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact_, lam_prev, h_prev, dt, overlap,
-         g_n, g, slip_prev):
+         g_n, slip_prev, co_t):
     """contact._impulse_ratio with switches FLAGS and diagnostics pushed to DIAG. Switches: ``outside``
-    (the law's re-solving of R against outside slip changes; False: the previous law), ``clip`` (False:
-    s = 1), ``brake`` (BRAKE_FRACTION), ``forfeit`` (a cut kick's impulse is dropped from R),
+    (the law's re-solving of R against outside slip changes; False: the law without it), ``clip``
+    (False: s = 1), ``brake`` (BRAKE_FRACTION), ``forfeit`` (a cut kick's impulse is dropped from R),
     ``ecri`` (R re-solved every step so that its work is the budget, Q = 0, with no budget slack)."""
     from roughgas.collision import CollisionRule, tangential_coupling, tangential_restitution
     C = contact
@@ -77,11 +82,7 @@ def _law(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact_
     r_n = law.rule_normal_restitution
     m_t = q * 0.5 * law.mass / (1.0 + q)
     rule = CollisionRule(r_n, law.rule_max_tangential_restitution, law.friction, q)
-    tau = jnp.maximum(C._apse_time(law) - u * dt, 0.0)
-    gg = jnp.sum(g_half * g_half, axis=-1)
-    t_close = jnp.where(gg > 0, jnp.sum(r_ij * g_half, axis=-1) / jnp.where(gg > 0, gg, 1.0), 0.0)
-    tau = jnp.minimum(tau, jnp.maximum(t_close, 0.0))
-    r_a = r_ij - g_half * tau[..., None]
+    r_a = r_ij + g_half * (u * dt)[..., None]
     d_a = jnp.sqrt(jnp.maximum(jnp.sum(r_a * r_a, axis=-1), 1e-300))
     n_a = r_a / d_a[..., None]
     t_a = jnp.stack([-n_a[..., 1], n_a[..., 0]], axis=-1)
@@ -115,15 +116,9 @@ def _law(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact_
         p_plan = g_ct_half + rest / m_t
         p_f = jnp.where(p_plan >= 0, 1.0, -1.0) * jnp.sqrt(jnp.maximum(g_ct_half**2 + 2.0 * h / m_t, 0.0))
         rest = jnp.where(contact_ & ((rest != 0) | (h != 0)), m_t * (p_f - g_ct_half), rest)
-    r2 = jnp.maximum(jnp.sum(r_ij * r_ij, axis=-1), 1e-300)
-    g_t = (r_ij[..., 0] * g[..., 1] - r_ij[..., 1] * g[..., 0]) / jnp.sqrt(r2)
-    j_rem = C._remaining_normal_impulse(law, overlap, g_n, f_n, g_t**2 / jnp.sqrt(r2))
-    lam = rest / jnp.maximum(j_rem + 0.5 * f_n * dt, jnp.maximum(f_n * dt, 1e-300))
-    mu_f = jnp.where(jnp.isinf(law.friction), 1.0, law.friction)
-    boost = jnp.where(jnp.isinf(law.friction) | (law.friction <= 0), 1.0,
-                      jnp.clip(jnp.abs(lam) / mu_f, 1.0, 1.0 + C.NORMAL_BOOST * (1.0 - r_n)))
+    j_rem = C._remaining_normal_impulse(law, overlap, g_n, f_n)
+    lam = rest / jnp.maximum((1.0 - C.DELIVERY_MARGIN) * (j_rem + 0.5 * f_n * dt), jnp.maximum(f_n * dt, 1e-300))
     lam = jnp.clip(lam, -law.friction, law.friction)
-    f_n = boost * f_n
     kick = lam * f_n * dt
     sigma = jnp.sign(kick)
     p = sigma * g_ct_half
@@ -145,11 +140,11 @@ def _law(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact_
     f_t = s * lam * f_n
     rest = jnp.where(contact_, rest - (lam * f_n if FLAGS["forfeit"] else f_t) * dt, 0.0)
     h = jnp.where(contact_, h - work, 0.0)
-    slip_next = jnp.where(contact_, g_ct_half + f_t * dt / m_t, 0.0)
+    slip_next = jnp.where(contact_ & (rest != 0), g_ct_half + f_t * dt / m_t + co_t * dt / m_eff, 0.0)
     DIAG.append({"work": work, "work_full": b + a, "work_lift": s_lift * b + s_lift**2 * a, "s": s,
                  "off": -(0.5 * s * b + 0.75 * s * s * a), "jt0": jnp.where(new, j_t, 0.0), "g_ct": g_ct_half,
-                 "impulse": f_t * dt})
-    return f_t, rest, h, boost, slip_next
+                 "impulse": f_t * dt + co_t * dt * m_t / m_eff})
+    return f_t, rest, h, slip_next
 
 
 @contextlib.contextmanager
@@ -384,24 +379,25 @@ def binary(name, n=4096, **flags):
         vel = np.stack([0.5 * gv, -0.5 * gv], 1)
         law = contact.ContactLaw.from_restitution(1.0, 1.0, math.inf, t_n, 1.0, T.Q)
         params = ig.Params(stack([law] * n), jnp.zeros(n), jnp.full(n, dt), jnp.full(n, dt))
-        n_steps = int(3 + 1.8 * steps + 3 * t_n / dt)  # slow grazing pairs: up to ~3 t_n apart
+        n_steps = int(3 + 1.8 * steps)  # the tests' count: every case has separated
         v1, s1, n_a, x, _ = (np.asarray(z) for z in col(jnp.asarray(pos), jnp.asarray(vel), jnp.asarray(w), params,
                                                           jnp.asarray(n_steps)))
     done = np.linalg.norm(x[:, 1] - x[:, 0], axis=-1) > 1.0
     ke0 = 0.5 * np.sum(vel**2, axis=(-1, -2)) + 0.5 * T.Q * 0.25 * np.sum(w**2, -1)
     ke1 = 0.5 * np.sum(v1**2, axis=(-1, -2)) + 0.5 * T.Q * 0.25 * np.sum(s1**2, -1)
     rel = (ke1 - ke0) / ke0
+    # the tests' pair frame: the rule at the touch normal (1, 0), the soft outcome on the separation normal
+    n_in, n_out = np.tile([1.0, 0.0], (n, 1)), T._separation_normal(x, v1)
     rule = collision.CollisionRule(1.0, 1.0, math.inf, T.Q)
     rv1, rv2, rw1, rw2, _ = (np.asarray(z) for z in collision.collide(
         rule, jnp.asarray(vel[:, 0]), jnp.asarray(vel[:, 1]), jnp.asarray(w[:, 0]), jnp.asarray(w[:, 1]),
-        jnp.asarray(n_a)))
-    t_a = np.stack([-n_a[:, 1], n_a[:, 0]], -1)
+        jnp.asarray(n_in)))
 
-    def slip(a, b, ws):
-        return np.sum((a - b) * t_a, -1) + 0.5 * ws
+    def slip(a, b, ws, nn):
+        return np.sum((a - b) * np.stack([-nn[:, 1], nn[:, 0]], -1), -1) + 0.5 * ws
 
-    g_ct = slip(vel[:, 0], vel[:, 1], w.sum(-1))
-    err = (slip(v1[:, 0], v1[:, 1], s1.sum(-1)) - slip(rv1, rv2, rw1 + rw2))
+    g_ct = slip(vel[:, 0], vel[:, 1], w.sum(-1), n_in)
+    err = (slip(v1[:, 0], v1[:, 1], s1.sum(-1), n_out) - slip(rv1, rv2, rw1 + rw2, n_in))
     # signed r_t error: soft r_t - 1 = -(g_ct'(soft) - g_ct'(rule)) / g_ct
     big = np.abs(g_ct) > 0.1 * g
     rt_err = -err[big] / g_ct[big]

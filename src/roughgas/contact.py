@@ -98,6 +98,21 @@ L = sqrt(2 max(H, 0) / m_t), the kick is scaled down (s) so that the slip it lea
 direction is at most (1 - BRAKE_FRACTION) p + L when braking and sqrt(p^2 + L^2) otherwise:
 beyond zero the slip energy m_t p^2 / 2 grows only out of the budget, and a contact whose
 budget is spent brakes at most a quarter of its slip per step.
+
+Slip changed from outside. Q = H - (R g_ct + R^2 / (2 m_t)), the budget less the work the rest R
+will do on the present slip, does not change under a contact's own kicks, however R is split. A
+slip change from outside the pair, d_out (another contact's kick on one of the discs), moves it by
+-R d_out: without a response the contact ends holding budget it never returns (dissipated when it
+opens) or is cut where its plan needs more than the budget, so the budget turns such changes of
+either sign into a loss (measured: 3.7% of the 3.9% an elastic rough gas lost, from the 4% of its
+contacts that are not binary). So each step R is re-solved to keep Q: the final slip
+p_f = g_ct + R / m_t becomes sign(p_f) sqrt(p_f^2 - 2 d_out R / m_t) (0 where the root is
+imaginary). d_out is measured exactly from one more number per contact, the slip its own last kicks
+left (its tangential kick and the co-rotation force's part along t; kept in the pair's ``trial``
+history slot, which this law does not otherwise use): the slip now less that one, less the turning
+of the tangent under the half-step velocity, g . (t_now - t_before) (t_before from r_ij + g dt; the
+pair's normal force has no part on the old tangent). It is applied where d_out exceeds 1e-9 of the
+slip: a binary collision keeps its R bit for bit (benchmarks/contact/rt_grid: the same numbers).
 Hence
 
 - an isolated contact is never cut in the limit dt -> 0 (its work reaches W* exactly when
@@ -106,16 +121,20 @@ Hence
   the tangential forces (max(H, 0) is the energy a contact has taken from the slip and may
   return, up to r_t^2 of the approach slip energy; when a contact opens its leftover budget is
   dissipated), and no contact ever does net positive tangential work (W <= 0), in any
-  configuration. Two approximations remain, both of order 1 / (steps per contact): dW counts
-  a contact's own kick, not the cross terms with other kicks on the same disc in the same
-  step; and at a full step velocity Verlet's velocities hold half of the last kick while H is
-  charged for all of it, so E* sampled there carries an offset of up to one kick's work
-  (measured: an undriven elastic rough gas at phi = 0.6 never rises above its start by more
-  than 3.8e-3 and keeps E* within 1.23e-2, ending at -1.06e-2 (a loss: the budget's cuts in
-  contacts that are not binary), where the Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E*
-  never rises between samples; a hand-built three-disc event never rises above its start;
-  ``tests/test_impulse_ratio.py``). ``integrator.energy`` reports max(H, 0) as the
-  tangential part of the elastic energy.
+  configuration (re-solving R changes the plan, not the budget's cap). Two approximations
+  remain, both of order 1 / (steps per contact): dW counts a contact's own kick, not the cross
+  terms with other kicks on the same disc in the same step; and at a full step velocity
+  Verlet's velocities hold half of the last kick while H is charged for all of it, so E*
+  sampled there carries an offset of up to one kick's work. Measured: the elastic rough gas of
+  ``tests/test_simulate.py`` (r_n = r_t^m = 1, mu = inf, phi = 0.34, 44 collisions per
+  particle) loses 0.49% (without the re-solving of R 3.15%; the elastic smooth gas drifts by
+  2e-4; a binary collision's own loss and the split of the gas's are in
+  ``benchmarks/contact/elastic_loss.json``); an undriven elastic rough gas at phi = 0.6 averages
+  within 4.8e-5 of its start over the second half and ends at +2.6e-4 (without the re-solving
+  -7.0e-3 and -1.06e-2), never above it by more than 5.1e-3 (one sample: the offset), where the
+  Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E* never rises between samples; a hand-built
+  three-disc event never rises above its start (``tests/test_impulse_ratio.py``).
+  ``integrator.energy`` reports max(H, 0) as the tangential part of the elastic energy.
 
 Tangential, ``tangential_model = "cundall_strack"`` (LAMMPS/DEM codes' spring, kept for
 comparisons): a scalar spring displacement xi along t per contact, started at
