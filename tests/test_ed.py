@@ -119,6 +119,27 @@ def test_overflowing_lists_are_rebuilt_with_more_room(monkeypatch):
     assert K.min_distance(pos, box) >= 1.0 - 1e-12
 
 
+def test_the_calendar_holds_events_of_any_horizon():
+    """A gas at rest has no event (every pending time infinite): the loop still reaches its
+    targets, with nothing counted. One disc moving at v = 1e-3 through the resting dilute gas
+    (phi = 0.05: 3 sigma gaps, it moves 2 sigma) has one event, leaving its skin of radius s at
+    t = s / v (~1.6e3 time units, ~1e4 mean free times of a moving gas): exactly one list
+    rebuild, no collision, and it ends where straight flight puts it (round-off of a few
+    additions: 1e-12)."""
+    N = 64
+    box, pos, vel, w = _gas(N, 0.05, seed=3)
+    vel[:] = 0.0
+    _, c, _ = _advance(pos, vel, w, [1.0, 2.0], box)
+    assert c["predictions"] == N and all(c[k] == 0 for k in c if k != "predictions")
+    s = K.skin_radius(N, box, 1.0)
+    assert 1000.0 < s / 1e-3 < 2000.0
+    vel[0] = (1e-3, 0.0)
+    start = pos[0].copy()
+    _, c, _ = _advance(pos, vel, w, [1000.0, 2000.0], box)
+    assert c["list_rebuilds"] == 1 and c["collisions"] == 0
+    np.testing.assert_allclose(pos[0], (start + (2.0, 0.0)) % box, atol=1e-12)
+
+
 @pytest.fixture(scope="module")
 def equilibrium_034():
     """An elastic smooth gas at phi = 0.34 run for 40 time units (~120 collisions per disc) after 10 to forget the lattice."""
