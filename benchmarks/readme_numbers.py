@@ -41,7 +41,7 @@ from typing import Callable
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
-DOCS = ("README.md", "docs/physics.md", "benchmarks/simulator/README.md")  # the documents whose numbers are listed here
+DOCS = ("README.md", "docs/physics.md", "benchmarks/simulator/README.md", "benchmarks/ed/README.md")  # the documents whose numbers are listed here
 ENGINES = "benchmarks/engines"
 SIMULATOR = "benchmarks/simulator"
 
@@ -296,8 +296,36 @@ def ed_speed(variant: str, stat: str = "median") -> float:
 def ed_round_ratio(variant: str) -> float:
     """Median over the rounds of benchmarks/ed/profile.json of the CPU time of kernel ``variant`` over
     this tree's ("after") in the same round."""
+    return statistics.median(ed_round_ratios(variant))
+
+
+def ed_round_ratios(variant: str) -> list:
+    """Per round of benchmarks/ed/profile.json: the CPU time of kernel ``variant`` over this tree's ("after")."""
     r = load_json("benchmarks/ed/profile.json")["runs"]
-    return statistics.median(a["cpu_s"] / b["cpu_s"] for a, b in zip(r[variant], r["after"]))
+    return [a["cpu_s"] / b["cpu_s"] for a, b in zip(r[variant], r["after"])]
+
+
+def ed_round_range(variant: str) -> tuple:
+    return min(ed_round_ratios(variant)), max(ed_round_ratios(variant))
+
+
+def ed_profile_load() -> tuple:
+    """Lowest and highest load average over benchmarks/ed/profile.json's runs."""
+    r = load_json("benchmarks/ed/profile.json")["runs"]
+    loads = [x["load1"] for v in r.values() for x in v]
+    return min(loads), max(loads)
+
+
+def ed_ns(kernel: str, event: str) -> float:
+    """ns per event of one event type in benchmarks/ed/profile.json's profiled run of ``kernel``."""
+    return load_json("benchmarks/ed/profile.json")["split"][kernel][event]["ns_per_event"]
+
+
+def ed_default_range() -> tuple:
+    """Lowest and highest collisions per CPU second of speed.json's default runs (ed_kicks 1, the kernel's skin)."""
+    x = [r["collisions_per_cpu_s"] for r in load_json("benchmarks/ed/speed.json")["runs"]
+         if r["kicks_per_mft"] == 1.0 and abs(r["skin_spacings"] - 0.4) < 1e-9]
+    return min(x), max(x)
 
 
 def ed_split(kernel: str = "after") -> tuple:
@@ -355,6 +383,7 @@ def _closure_table() -> str:
 TABLES = [Table("closure-errors", _closure_table)]
 
 _S, _M = "Soft-sphere simulator", "DSMC"
+_ED8 = "No reference counts, an event calendar, lists of one cache line (session 8: profile.json, speed.json)"
 NUMBERS = [
     # closures against DSMC (benchmarks/engines/table.md)
     Number("Benchmarks", "coulomb closure within {}% (T_tr) / {}% (R) of DSMC, paper closure {}% / {}%",
@@ -456,6 +485,37 @@ NUMBERS = [
                         if r["kicks_per_mft"] == 1.0 and abs(r["skin_spacings"] - 0.4) < 1e-9),
                     max(r["collisions_per_cpu_s"] for r in load_json("benchmarks/ed/speed.json")["runs"]
                         if r["kicks_per_mft"] == 0.25)), sci(2)),
+    # benchmarks/ed/README.md's session-8 section (profile.json, speed.json)
+    Number(_ED8, "against d2aac41 | {} ({}-{}, faster in {} of {} rounds); {} ({}-{}) against the cell kernel | {}-{} |",
+           lambda: (ed_round_ratio("d2aac41"), *ed_round_range("d2aac41"),
+                    sum(r > 1.0 for r in ed_round_ratios("d2aac41")), len(ed_round_ratios("d2aac41")),
+                    ed_round_ratio("before"), *ed_round_range("before"), *ed_profile_load()),
+           (".2f", ".2f", ".2f", "d", "d", ".2f", ".2f", ".2f", ".1f", ".1f"), doc="benchmarks/ed/README.md"),
+    Number(_ED8, "profile.json (load {}): {} collisions per CPU second (median; {}-{}) against {}\nfor d2aac41 and {} "
+                 "for the cell kernel; time split collisions {}%, kicks {}%, list rebuilds\n{}%, stale events {}%, "
+                 "calendar updates {}%, samples {}% (readme_numbers' split); per event\ncollisions {} ns ({} for d2aac41), "
+                 "kicks {} ({}), list rebuilds {} ({}), stale events {}\n({}), a queue update {} ns ({} for the heap), "
+                 "a sample {} ms.",
+           lambda: (max(ed_profile_load()), ed_speed("after"), ed_speed("after", "min"), ed_speed("after", "max"),
+                    ed_speed("d2aac41"), ed_speed("before"), *ed_split(),
+                    *(ed_ns(k, e) for e in ("collisions", "kicks", "list_rebuilds", "stale_events") for k in ("after", "d2aac41")),
+                    ed_ns("after", "calendar_updates"), ed_ns("d2aac41", "heap_updates"), ed_ns("after", "samples") / 1e6),
+           (".1f", sci(2), sci(2), sci(2), sci(2), sci(2), pct(0), pct(0), pct(0), pct(0), pct(0), pct(0),
+            ".0f", ".0f", ".0f", ".0f", ".0f", ".0f", ".0f", ".0f", ".0f", ".0f", ".2f"), doc="benchmarks/ed/README.md"),
+    Number(_ED8, "speed.json (load {}): {}\ncollisions per CPU second in the best default run ({}-{} over 4), {}x the cell kernel\n"
+                 "({}, {}); its least-squares costs: a full prediction with its queue update {} ns, a list\nrebuild {} ns.",
+           lambda: (load_json("benchmarks/ed/speed.json")["default_run"]["load1"],
+                    load_json("benchmarks/ed/speed.json")["default_run"]["collisions_per_cpu_s"],
+                    *ed_default_range(), load_json("benchmarks/ed/speed.json")["speedup_over_reference"],
+                    *load_json("benchmarks/ed/speed.json")["speedup_over_reference_per_repeat"],
+                    load_json("benchmarks/ed/speed.json")["cost_per_event_ns"]["full_prediction"],
+                    load_json("benchmarks/ed/speed.json")["cost_per_event_ns"]["list_rebuild"]),
+           (".1f", sci(2), sci(2), sci(2), ".2f", ".2f", ".2f", ".0f", ".0f"), doc="benchmarks/ed/README.md"),
+    Number(_ED8, "is not reached on this host** ({} at load {}-{}, the other",
+           lambda: (ed_speed("after"), load_json("benchmarks/ed/speed.json")["default_run"]["load1"], max(ed_profile_load())),
+           (sci(2), ".1f", ".1f"), doc="benchmarks/ed/README.md"),
+    Number(_ED8, "and {}x of that is ~{}; session 7's", lambda: (ed_round_ratio("d2aac41"), 7.1e5 * ed_round_ratio("d2aac41")),
+           (".2f", sci(2)), doc="benchmarks/ed/README.md"),
     # the CLI's persistent compilation cache (benchmarks/simulator/compile_cache.json)
     Number("Command line", "the demo took {} s of wall time with an empty cache and {} s with it, the dilute scene "
                            "{} s and {} s",
