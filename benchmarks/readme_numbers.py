@@ -511,7 +511,7 @@ NUMBERS = [
                     load_json("benchmarks/ed/speed.json")["cost_per_event_ns"]["full_prediction"],
                     load_json("benchmarks/ed/speed.json")["cost_per_event_ns"]["list_rebuild"]),
            (".1f", sci(2), sci(2), sci(2), ".2f", ".2f", ".2f", ".0f", ".0f"), doc="benchmarks/ed/README.md"),
-    Number(_ED8, "is not reached on this host** ({} at load {}-{}, the other",
+    Number(_ED8, "is not reached on this host** ({} at load {}-{} in",
            lambda: (ed_speed("after"), load_json("benchmarks/ed/speed.json")["default_run"]["load1"], max(ed_profile_load())),
            (sci(2), ".1f", ".1f"), doc="benchmarks/ed/README.md"),
     Number(_ED8, "and {}x of that is ~{}; session 7's", lambda: (ed_round_ratio("d2aac41"), 7.1e5 * ed_round_ratio("d2aac41")),
