@@ -374,13 +374,16 @@ def _list_neighbours(i, anc, nl, nn, anxt, Ma, aell, box, rl2, both):
                 take = (dx * dx + dy * dy < rl2) & (j != i)
                 nl[i, min(n, room)] = j
                 n += 1 if take else 0
-                if both and j != i:
-                    mj = nn[j]
-                    nl[j, min(mj, room)] = i
-                    mj += 1 if take else 0
-                    nn[j] = mj
-                    fits &= mj <= room
                 j = anxt[j]
+    # ``both``: i joins the lists of the discs it took, after the search (which so reads only the
+    # anchors' coordinates, not the lists of the ~3x more anchors it rejects); a count, not a
+    # branch (see the cells above)
+    for k in range(min(n, room) if both else 0):
+        j = nl[i, k]
+        mj = nn[j]
+        nl[j, min(mj, room)] = i
+        nn[j] = mj + 1
+        fits &= mj + 1 <= room
     nn[i] = n
     return fits & (n <= room)
 
@@ -396,12 +399,14 @@ def _rebuild(i, pos, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
     y = y - box if y >= box else (y + box if y < 0.0 else y)
     pos[i, 0] = x
     pos[i, 1] = y
+    width = nl.shape[1]
     for k in range(nn[i]):
-        # i leaves j's list: the last entry takes its slot (by selects over the list)
+        # i leaves j's list: the last entry takes its slot, by selects over the whole row (the
+        # slots past the count are free: a loop of constant length, vectorised, no exit to guess)
         j = nl[i, k]
         last = nn[j] - 1
         lj = nl[j, last]
-        for u in range(last):
+        for u in range(width):
             nl[j, u] = lj if nl[j, u] == i else nl[j, u]
         nn[j] = last
     nn[i] = 0
