@@ -38,13 +38,14 @@ def _gas(N, phi, seed=0, spins=0.0):
 
 
 def _advance(pos, vel, w, targets, box, *, r_n=1.0, rtm=-1.0, mu=math.inf, xi0=0.0, kick_rate=0.0, kick_mode=0,
-             kick_dt=0.0, tc=0.0, log=None, seed=1, next_kick=math.inf):
+             kick_dt=0.0, tc=0.0, log=None, seed=1, next_kick=math.inf, index_type=None):
     counts = np.zeros(len(K.COUNT_NAMES), np.int64)
     st = np.zeros(1)
     age = np.full(len(pos), math.inf)
     out, _, _ = K.advance(pos, vel, w, age, np.asarray(targets, float), box=box, sigma=1.0, mass=1.0, q=0.4, r_n=r_n,
                           rtm=rtm, mu=mu, tc=tc, xi0=xi0, kick_rate=kick_rate, kick_mode=kick_mode, kick_dt=kick_dt,
-                          base=seed, counter=0, next_kick=next_kick, local_cells=4, counts=counts, stats=st, log=log)
+                          base=seed, counter=0, next_kick=next_kick, local_cells=4, counts=counts, stats=st, log=log,
+                          index_type=index_type)
     return out, dict(zip(K.COUNT_NAMES, counts)), st[0]
 
 
@@ -138,6 +139,24 @@ def test_the_calendar_holds_events_of_any_horizon():
     _, c, _ = _advance(pos, vel, w, [1000.0, 2000.0], box)
     assert c["list_rebuilds"] == 1 and c["collisions"] == 0
     np.testing.assert_allclose(pos[0], (start + (2.0, 0.0)) % box, atol=1e-12)
+
+
+def test_short_and_long_indices_run_the_same_trajectory():
+    """The kernel's lists and links are int16 where their slots fit (N + calendar buckets < 2^15)
+    and int32 beyond: a driven inelastic rough gas run both ways processes the same events with the
+    same arithmetic, so it ends bit for bit equal (differences exactly 0) with equal counts."""
+    assert K._index_type(11025, 160.0, 1.0, 0.6) is np.int16 and K._index_type(40000, 305.0, 1.0, 0.6) is np.int32
+    N = 400
+    box, pos, vel, w = _gas(N, 0.34, seed=5, spins=1.0)
+    runs = []
+    for ity in (np.int16, np.int32):
+        p, v, s = pos.copy(), vel.copy(), w.copy()
+        out, c, _ = _advance(p, v, s, [1.0, 3.0], box, r_n=0.8, rtm=0.4, mu=0.5, xi0=1.0, kick_rate=200.0, tc=1e-3,
+                             next_kick=0.0, index_type=ity)
+        runs.append((p, v, s, out["T_tr"], c))
+    (p0, v0, s0, t0, c0), (p1, v1, s1, t1, c1) = runs
+    assert c0 == c1 and c0["collisions"] > 3 * N and c0["kicks"] > 400  # ~4 collisions per disc, ~600 kicks
+    assert np.array_equal(p0, p1) and np.array_equal(v0, v1) and np.array_equal(s0, s1) and np.array_equal(t0, t1)
 
 
 @pytest.fixture(scope="module")

@@ -26,6 +26,8 @@ O(1) per update, the next event the earliest of the first non-empty bucket.
 Software prefetches fetch the data of the next kick's two discs while the events before it
 run; they change no result.
 Positions are lazy: disc i stores r_i at its own time t_i; r_i(t) = r_i + v_i (t - t_i).
+Disc indices in the lists, the anchor grid and the calendar are int16 where they fit (N up to
+~16000), int32 beyond: the smaller arrays keep more of the kernel's data in a core's cache.
 Every collision and kick bumps the disc's event counter; a predicted collision records the
 partner's counter and is discarded as stale (and its disc re-predicted) when that changed.
 A collision re-predicts its two discs; a list rebuild one (its velocity is unchanged, so the
@@ -136,7 +138,7 @@ def _normal_pair(base, counter, zk, zw, zf, zr):
 # ------------------------------------------------------------------------------ cells
 
 
-# The anchor grid's cells are doubly linked lists of discs in two int32 arrays of N + cells + 1
+# The anchor grid's cells are doubly linked lists of discs in two integer arrays of N + cells + 1
 # slots: nxt[p] / prv[p] follow disc p, slot N + c stands for cell c (nxt[N + c] is its first
 # disc; the first disc's predecessor is N + c) and the last slot takes the writes meant for the
 # predecessor of no disc (-1). So insertion and removal have no branch: a helper whose array
@@ -173,7 +175,7 @@ def _cell_remove(nxt, prv, i):
 # update is O(1) (unlink, link at the head of its bucket); the next event is the earliest of the
 # first non-empty bucket (~1-2 events at the width chosen). An event earlier than the present
 # bucket (the clock moved past empty buckets to a kick or a sample) joins the present bucket.
-# The lists live in two int32 arrays of N + nb + 2 slots: slot N + s stands for bucket s (N + nb:
+# The lists live in two integer arrays of N + nb + 2 slots: slot N + s stands for bucket s (N + nb:
 # the overflow; its successor is the bucket's first disc, the first disc's predecessor is the
 # slot) and the last slot takes the writes meant for the predecessor of no disc (-1), so linking
 # and unlinking have no branch (see the cells). cal (int64): [present bucket, first bucket of the
@@ -467,7 +469,7 @@ def _relist_all(t, pos, vel, tl, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
     room = nl.shape[1] - 1
     while not _build_lists(pos, anc, nl, nn, anxt, aprv, Ma, aell, box, rl2):
         room *= 2
-        nl = np.empty((N, room + 1), np.int32)
+        nl = np.empty((N, room + 1), nl.dtype)
     return nl
 
 
@@ -617,16 +619,42 @@ def _sample(t, pos, vel, w, tl, box, lc, m, inertia, cnt, us, cell_of, out_tr, o
 
 
 @njit(**_JIT)
+def _anchor_cells(box, rl):
+    """Cells per side of the anchor grid: cells of side >= rl (lists' range), searched 3 x 3 (1
+    cell where fewer than 3 fit)."""
+    Ma = max(int(math.floor(box / rl)), 1)
+    return Ma if Ma >= 3 else 1
+
+
+@njit(**_JIT)
+def _buckets(N):
+    """Buckets of the event calendar: a power of two, ~1 per disc (at least 16)."""
+    return 1 << max(int(math.ceil(math.log2(N))), 4)
+
+
+def _index_type(N: int, box: float, sigma: float, skin: float):
+    """The integer type of the lists, the anchor grid's and the calendar's links: int16 where
+    their slots (discs + cells + sentinels) fit, which halves those arrays (at N = 11025 the
+    kernel's data then ~1.7 MB instead of ~2.3, against a core's 1.25 MB of L2 on the benchmark
+    host; 1.06-1.14x faster than int32, benchmarks/ed/README.md), else int32."""
+    rl = sigma + 2.0 * skin + 1e-9 * sigma
+    slots = N + max(_anchor_cells(float(box), rl) ** 2 + 1, _buckets(N) + 2)
+    return np.int16 if slots <= np.iinfo(np.int16).max else np.int32
+
+
+
+@njit(**_JIT)
 def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode, kick_dt,
              base, counter, next_kick, lc, counts, stats, out_tr, out_rot, out_loc, out_coll, log, prof,
-             zk, zw, zf, zr):
+             zk, zw, zf, zr, idx):
     """Advance one system through the target times ``targets`` (increasing, from t = 0 of the call).
 
     In place: pos (N, 2) in [0, L) at t = 0 -> at targets[-1]; vel, w; age (N,) time since each
     disc's last collision (TC model; updated). skin: the skin radius s [length]; cap: a neighbour
     list's first room (``LIST_ROOM``). counts
     (int64, COUNT_NAMES) and stats[0] (largest overlap / sigma) accumulate; prof (int64 (len(PROFILE_NAMES), 2), or (0, 2): off) accumulates
-    cycles and events per event type. Returns (counter, time from targets[-1] to the next kick).
+    cycles and events per event type. idx: an empty array of the integer type of the lists, the
+    anchor grid and the calendar (``_index_type``). Returns (counter, time from targets[-1] to the next kick).
     """
     N = pos_io.shape[0]
     sig2 = sigma * sigma
@@ -635,8 +663,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
     # its anchor at its skin's rim (~1e-16 sigma), so that pairs outside stay > sigma apart
     rl = sigma + 2.0 * skin + 1e-9 * sigma
     rl2 = rl * rl
-    Ma = max(int(math.floor(box / rl)), 1)
-    Ma = Ma if Ma >= 3 else 1
+    Ma = _anchor_cells(box, rl)
     aell = box / Ma
     a = 0.5 * sigma
     inertia = q * m * a * a
@@ -656,18 +683,19 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
     for p in range(N):
         tlast[p] = -age[p]
     anc = np.empty((N, 2))
-    anxt = np.empty(N + Ma * Ma + 1, np.int32)  # the anchor grid's linked lists (see the cells)
-    aprv = np.empty(N + Ma * Ma + 1, np.int32)
-    nn = np.zeros(N, np.int32)
-    nl = _relist_all(0.0, pos, vel, tl, anc, np.empty((N, cap + 1), np.int32), nn, anxt, aprv, Ma, aell, box, rl2)
+    ity = idx.dtype
+    anxt = np.empty(N + Ma * Ma + 1, ity)  # the anchor grid's linked lists (see the cells)
+    aprv = np.empty(N + Ma * Ma + 1, ity)
+    nn = np.zeros(N, ity)
+    nl = _relist_all(0.0, pos, vel, tl, anc, np.empty((N, cap + 1), ity), nn, anxt, aprv, Ma, aell, box, rl2)
     count = np.zeros(N, np.int32)
     ev_time = np.empty(N)
     ev_kind = np.empty(N, np.int8)
-    col_partner = np.full(N, -1, np.int32)
+    col_partner = np.full(N, -1, ity)
     col_pcount = np.zeros(N, np.int32)
-    nb = 1 << max(int(math.ceil(math.log2(N))), 4)  # calendar buckets: ~1 per disc
-    cnx = np.empty(N + nb + 2, np.int32)
-    cpv = np.empty(N + nb + 2, np.int32)
+    nb = _buckets(N)
+    cnx = np.empty(N + nb + 2, ity)
+    cpv = np.empty(N + nb + 2, ity)
     cal = np.zeros(2, np.int64)
     cnt = np.empty(lc * lc)
     us = np.empty((lc * lc, 2))
@@ -805,7 +833,7 @@ def _advance(pos_io, vel_io, w, age, inv, targets, box, sigma, skin, cap, m, q, 
                     # a list would overflow (not seen at the default room): every disc re-anchored,
                     # every list anew with twice the room (a room the lists just outgrew would
                     # fit the fresh anchors and overflow again)
-                    nl = _relist_all(t, pos, vel, tl, anc, np.empty((N, 2 * (nl.shape[1] - 1) + 1), np.int32), nn, anxt,
+                    nl = _relist_all(t, pos, vel, tl, anc, np.empty((N, 2 * (nl.shape[1] - 1) + 1), ity), nn, anxt,
                                      aprv, Ma, aell, box, rl2)
                     _predict_all(t, pos, vel, tl, anc, nl, nn, count, col_partner, col_pcount, ev_time, ev_kind, box,
                                  sig2, s2)
@@ -932,7 +960,8 @@ def compiled_signatures() -> int:
 
 
 def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc, xi0, kick_rate, kick_mode=0,
-            kick_dt=0.0, base, counter, next_kick, local_cells, counts, stats, log=None, skin=None, profile=None):
+            kick_dt=0.0, base, counter, next_kick, local_cells, counts, stats, log=None, skin=None, profile=None,
+            index_type=None):
     """Advance one system through ``targets`` [time, from 0 at the call's start] (NumPy, in place).
 
     Args: pos (N, 2) in [0, box), vel (N, 2), w (N,), age (N,) [float64, C-contiguous, updated in
@@ -944,7 +973,9 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
     accumulate; log: optional (cap, LOG_COLUMNS) array filled with the first cap collisions;
     skin: the skin radius [length] (default ``skin_radius``); profile: optional int64
     (len(PROFILE_NAMES), 2) array accumulating [cycles, events] per event type (the kernel reads
-    the time-stamp counter around each event only when it is given).
+    the time-stamp counter around each event only when it is given); index_type: the integer type
+    of the lists' and links' entries (default ``_index_type``: int16 where they fit; the same
+    trajectory with either).
 
     Returns (samples, counter, next_kick) with samples a dict of (K,) arrays T_tr, T_rot,
     T_tr_local [energy] and collisions (cumulative ``counts[0]``) at the targets.
@@ -976,7 +1007,8 @@ def advance(pos, vel, w, age, targets, *, box, sigma, mass, q, r_n, rtm, mu, tc,
                            float(mass), float(q), float(r_n), float(rtm), float(mu), float(tc), float(xi0),
                            float(kick_rate), int(kick_mode), float(kick_dt), np.uint64(base), np.uint64(counter),
                            float(next_kick), int(local_cells), counts, stats, out["T_tr"], out["T_rot"],
-                           out["T_tr_local"], out["collisions"], klog, profile, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R)
+                           out["T_tr_local"], out["collisions"], klog, profile, _ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R,
+                           np.empty(0, _index_type(N, box, sigma, s) if index_type is None else index_type))
     pos[order], vel[order], w[order], age[order] = ps, vs, ws, ags
     n_log = min(int(counts[0]) - n0, cap)
     if n_log > 0:
