@@ -936,7 +936,7 @@ SKIN = 0.4
 
 #: first room of a neighbour list (discs); a list that would overflow makes every list rebuilt
 #: with twice the room (counted as a full rebuild). At phi = 0.34 lists hold ~6 discs, at most ~12
-#: (none overflowed in 20 time units at N = 11025); room + 1 int32 = 64 bytes, one cache line a
+#: (none overflowed in 20 time units at N = 11025); room + 1 int32 = 64 bytes (int16: 32), one cache line a
 #: list: 1.04x faster than a room of 24 (benchmarks/ed/README.md)
 LIST_ROOM = 15
 
