@@ -7,13 +7,16 @@ Grid: 18 impact angles 0-85 deg x (no spin + 2 random spin pairs, a w ~ N(0, 1) 
 r_n {0.5, 0.9} x r_t^m {-0.5, 0.4, 0.9} x mu {0.1, 0.5, inf}, q = 2/5, |g| = 2, random
 collision phase; seed 3. Numerics: default (|g| t_n / d = 0.02: the default contact time
 0.01 d sqrt(m / T) at T = 1, 20 steps per contact) and t_n / 4 with 80 steps. The rule
-(``roughgas.collision.collide``) is applied in the apse frame (normal at the largest overlap)
-to the incoming velocities; ``impulse_frame`` repeats every number with the normal along the
-summed normal impulse int F_n n dt, in which a soft impulse_ratio collision is exactly an
-instantaneous one (|J| (-n_J + lambda t_J); tests/test_impulse_ratio.py). Error: |g_ct'(soft) - g_ct'(rule)| / max(|g_ct|, |g_n|), i.e.
-the error of r_t where the slip is at least the normal speed (the same collider as
-tests/test_impulse_ratio.py). Also per run: the largest |r_n' - r_n| (normal velocity in the
-apse frame), per angle.
+(``roughgas.collision.collide``) is applied at the touch normal to the incoming velocities (the
+hard-sphere collision of the same impact parameter) and compared in the pair's frame: the soft
+outgoing velocities on the normal at which the pair separated (``tests/test_impulse_ratio._run``;
+a soft contact orbits by ~ g_t t_n / d while it lasts). ``apse_frame`` and ``impulse_frame``
+repeat every number with incoming and outgoing on one normal: the one at the largest overlap, and
+the direction of the summed normal impulse int F_n n dt. Error: |g_ct'(soft) - g_ct'(rule)| /
+max(|g_ct|, |g_n|), i.e. the error of r_t where the slip is at least the normal speed (the
+tests' collider). Also per run: the largest |r_n' - r_n| = |g_n' / g_n + r_n|, per angle. In the
+pair's frame -g_n' / g_n is the ratio of d|r|/dt at separation and at touch (no choice of normal);
+for a smooth pair it is the energy restitution (gas_energy.py, ``smooth_frames``).
 
 ``convergence``: the impulse_ratio law at other numerics (t_n / f, steps per contact), which
 separates the time step's error (more steps at the same t_n) from the contact time's (smaller
@@ -25,7 +28,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -38,10 +44,12 @@ from roughgas.io import save_figure_atomic, write_bytes_atomic, write_csv_atomic
 
 
 def _summary_frames(col, cases, t_n, steps, model="impulse_ratio"):
-    """``_summary`` in the apse frame (the tests' metric), plus the same numbers in the impulse frame."""
+    """``_summary`` in the pair's frame (the tests' metric), plus the same numbers in the apse and the
+    impulse frames."""
     r = _summary(T._run(col, cases, t_n=t_n, steps=steps, model=model), cases, t_n, steps)
-    r["impulse_frame"] = _summary(T._run(col, cases, t_n=t_n, steps=steps, model=model, frame="impulse"), cases, t_n,
-                                  steps)
+    for frame in ("apse", "impulse"):
+        r[f"{frame}_frame"] = _summary(T._run(col, cases, t_n=t_n, steps=steps, model=model, frame=frame), cases, t_n,
+                                       steps)
     return r
 
 
@@ -73,6 +81,7 @@ GRAZING_NUMERICS = (("default", 1, 20), ("t_n/2", 2, 20), ("t_n/4", 4, 20), ("t_
 
 
 def main():
+    load0, t0 = os.getloadavg()[0], time.time()
     col = T._collider(None)
     cases = T._cases(np.random.default_rng(3), T.ANGLES, 3, (0.5, 0.9), (-0.5, 0.4, 0.9), (0.1, 0.5, math.inf))
     result = {"cases": len(cases), "angles_deg": [float(a) for a in T.ANGLES], "runs": {}, "convergence": {}}
@@ -82,11 +91,11 @@ def main():
             key = f"{model} {label}"
             result["runs"][key] = _summary_frames(col, cases, t_n, steps, model)
             cols[f"{model}_{label.replace('/', '_')}"] = np.array(result["runs"][key]["max_error_by_angle"])
-            print(key, {k: v for k, v in result["runs"][key].items() if "by_angle" not in k and k != "impulse_frame"})
+            print(key, {k: v for k, v in result["runs"][key].items() if "by_angle" not in k and "frame" not in k})
     for f, steps in CONVERGENCE:
         key = f"impulse_ratio t_n/{f} {steps} steps"
         result["convergence"][key] = _summary_frames(col, cases, T.T_N / f, steps)
-        print(key, {k: v for k, v in result["convergence"][key].items() if "by_angle" not in k and k != "impulse_frame"})
+        print(key, {k: v for k, v in result["convergence"][key].items() if "by_angle" not in k and "frame" not in k})
     # the same 972 cases (spins, mu, r_n, r_t^m, phases) at 86-89 deg: same shapes, no recompilation
     for angle in GRAZING_ANGLES:
         grazing = [(angle,) + c[1:] for c in cases]
@@ -94,9 +103,13 @@ def main():
         for label, f, steps in GRAZING_NUMERICS:
             key = f"impulse_ratio {label}"
             r = _summary_frames(col, grazing, T.T_N / f, steps)
-            r["impulse_frame"] = {k: v for k, v in r["impulse_frame"].items() if "by_angle" not in k}
+            for frame in ("apse_frame", "impulse_frame"):
+                r[frame] = {k: v for k, v in r[frame].items() if "by_angle" not in k}
             result[f"grazing_{angle:.0f}deg"][key] = {k: v for k, v in r.items() if "by_angle" not in k}
             print(f"{angle:.0f} deg", key, result[f"grazing_{angle:.0f}deg"][key])
+    result["commit"] = subprocess.run(["git", "-C", str(HERE), "rev-parse", "--short", "HEAD"], capture_output=True,
+                                      text=True).stdout.strip()
+    result["load_start"], result["load_end"], result["wall_s"] = load0, os.getloadavg()[0], time.time() - t0
     write_bytes_atomic(HERE / "rt_grid.json", (json.dumps(result, indent=1) + "\n").encode())
     write_csv_atomic(HERE / "rt_grid.csv", cols)
 
