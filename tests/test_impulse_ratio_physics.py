@@ -20,9 +20,10 @@ x r_n in {0.9, 0.95} x r_t^m in {0, 0.4}, N = 1000, 100 time units.
 Tolerances: T_tr within 1% and R within 2% of DSMC (the issue's bounds) plus 3 combined standard
 errors; the test also requires those 3 sigma to stay below 12% (T_tr) / 16% (R), so that it still
 resolves the old cundall_strack law's departure (R 22% low at mu = 0.5, issue 10: 2% + 16% < 22%).
-Measured (CI size, 2026-12-17, 51-70 s CPU for the whole file at load 3.5-7 on the shared 2-core host):
-soft/DSMC - 1 in T_tr +5.7 +- 2.1%, -5.0 +- 3.6%, -2.8 +- 2.4% and in R -0.2 +- 5.1%, +0.3 +- 3.3%,
-+1.6 +- 2.0% for the three scenes: at this size the test checks R to 8-17% and T_tr to 7-12%, not the
+Measured (CI size, 2026-12-18, the law with the co-rotation force; 82 s CPU for the whole file at load
+3.3-3.7 on the shared 2-core host): soft/DSMC - 1 in T_tr +6.3 +- 2.1%, +0.9 +- 3.6%, -0.2 +- 2.4% and
+in R -3.9 +- 5.1%, +1.4 +- 3.3%, +0.0 +- 2.0% for the three scenes (the law's previous form, same
+seeds: +5.7, -5.0, -2.8% and -0.2, +0.3, +1.6%; the first scene's T_tr excess is there with both): at this size the test checks R to 8-17% and T_tr to 7-12%, not the
 issue's 1% / 2% (one N = 500 window of ~3.5 t_c fluctuates by 2-4%; reaching 0.3% would need
 ~100x the CPU); the 1% / 2% claim needs the ROUGHGAS_FULL=1 grid.
 """
