@@ -279,9 +279,14 @@ def contact_grid(run: str, key: str) -> float:
     return load_json("benchmarks/contact/rt_grid.json")["runs"][run][key]
 
 
-def contact_grazing(angle: int, numerics: str) -> float:
-    """Largest slip error of impulse_ratio at one angle beyond the grid (benchmarks/contact/rt_grid.json)."""
-    return load_json("benchmarks/contact/rt_grid.json")[f"grazing_{angle}deg"][f"impulse_ratio {numerics}"]["max_error"]
+def contact_grazing(angle: int, numerics: str, key: str = "max_error") -> float:
+    """Largest slip (or ``key``) error of impulse_ratio at one angle beyond the grid (benchmarks/contact/rt_grid.json)."""
+    return load_json("benchmarks/contact/rt_grid.json")[f"grazing_{angle}deg"][f"impulse_ratio {numerics}"][key]
+
+
+def contact_convergence(run: str, key: str) -> float:
+    """A number of impulse_ratio at other numerics (benchmarks/contact/rt_grid.json, ``convergence``)."""
+    return load_json("benchmarks/contact/rt_grid.json")["convergence"][run][key]
 
 
 def ed_speed(variant: str, stat: str = "median") -> float:
@@ -502,14 +507,19 @@ NUMBERS = [
     Number("Beyond the mean field", "T_tr is affected far less (at most {}%)", dsmc_mu_inf_T_err, pct(2),
            doc="docs/physics.md"),
     Number("Soft-sphere simulator", "the outgoing slip of `impulse_ratio` is within {} of the rule's at every angle "
-                                    "0-85 deg ({} up to 30 deg), {} at t_n / 4",
+                                    "0-85 deg ({} up to 30 deg) and g_n' = -r_n g_n within {} up to 80 deg ({} at 85 deg)",
            lambda: (contact_grid("impulse_ratio default", "max_error"),
                     contact_grid("impulse_ratio default", "max_error_up_to_30deg"),
-                    contact_grid("impulse_ratio t_n/4", "max_error")), ".2g"),
-    Number("Soft-sphere simulator", "the error grows ({} at 86 deg, {} at 89 deg) but still falls as t_n -> 0 (89 deg: {} "
-                                    "at t_n / 4, {} at t_n / 16)",
-           lambda: (contact_grazing(86, "default"), contact_grazing(89, "default"), contact_grazing(89, "t_n/4"),
-                    contact_grazing(89, "t_n/16")), (".2g", ".2f", ".2g", ".2g")),
+                    contact_grid("impulse_ratio default", "max_normal_restitution_error_up_to_80deg"),
+                    contact_grid("impulse_ratio default", "max_normal_restitution_error")), ".2g"),
+    Number("Soft-sphere simulator", "(with 80 steps per contact at the same t_n: {} and {})",
+           lambda: (contact_convergence("impulse_ratio t_n/1 80 steps", "max_error"),
+                    contact_convergence("impulse_ratio t_n/1 80 steps", "max_normal_restitution_error")), ".2g"),
+    Number("Soft-sphere simulator", "86-89 deg the slip stays within {} and r_n within {} ({} at t_n / 4 with 80 steps)",
+           lambda: (max(contact_grazing(a, "default") for a in (86, 87, 88, 89)),
+                    max(contact_grazing(a, "default", "max_normal_restitution_error") for a in (86, 87, 88, 89)),
+                    max(contact_grazing(a, "t_n/4, 80 steps", "max_normal_restitution_error") for a in (86, 87, 88, 89))),
+           (".1g", ".2g", ".1g")),
     Number("Soft-sphere simulator", "R = {} +- {} against the event-driven engine's {} +- {} ({} +- {}%;",
            lambda: (dense_vs_ed("soft impulse_ratio")["R"], dense_vs_ed("soft impulse_ratio")["R_err"],
                     load_json("benchmarks/contact/dense_vs_ed.json")["ed_combined"]["R"],
