@@ -3,8 +3,9 @@
 1. ``smooth_frames``: smooth collisions (mu = 0), r_n 0.5 / 0.9, 24 phases per angle, at several
    numerics: the normal restitution read three ways, the energy restitution at the touch normal
    sqrt(1 - dE / ((m_eff / 2) (g . n_touch)^2)) (frame-free: the kinetic energy lost against the
-   hard-sphere collision of the same impact parameter), and -g_n' / g_n on the apse normal and on
-   the summed normal impulse's direction (the frames of rt_grid.py).
+   hard-sphere collision of the same impact parameter), -g_n' / g_n in the pair's frame (incoming on
+   the touch normal, outgoing on the separation normal: rt_grid.py's metric; for a smooth pair the
+   same as the energy restitution), and on the apse normal and the summed normal impulse's direction.
 2. ``gas_collisions``: the 12 scenes of the dilute grid, 4096 binary collisions each as a gas at
    T = 1 has them (impact parameter uniform, |g| from the collision-rate-weighted Maxwellian,
    Maxwellian spins at T_rot = R_DSMC of dilute_grid_N1000_t100.json; t_n = 0.01 = the dilute
@@ -55,7 +56,7 @@ def _collide(col, g, gam, w, ph, r_n, rtm, mu, t_n, steps):
     v, s, n_a, x, n_j = (np.asarray(z) for z in col(jnp.asarray(pos), jnp.asarray(vel), jnp.asarray(w), params,
                                                      jnp.asarray(3 + int(1.8 * steps))))
     assert np.all(np.linalg.norm(x[:, 1] - x[:, 0], axis=-1) > 1.0)
-    return vel, v, s, n_a, n_j
+    return vel, v, s, n_a, n_j, x
 
 
 def _energies(v, w):
@@ -72,14 +73,15 @@ def smooth_frames(col):
     g = np.full(len(gam), T.G)
     for r_n in (0.5, 0.9):
         for f, steps in ((1, 20), (1, 80), (2, 20), (4, 80), (16, 80)):
-            vel, v, s, n_a, n_j = _collide(col, g, gam, np.zeros((len(g), 2)), phase, r_n, -1.0, 0.0, T.T_N / f, steps)
+            vel, v, s, n_a, n_j, x = _collide(col, g, gam, np.zeros((len(g), 2)), phase, r_n, -1.0, 0.0, T.T_N / f, steps)
             g0, g1 = vel[:, 0] - vel[:, 1], v[:, 0] - v[:, 1]
             loss = _energies(vel, np.zeros((len(g), 2)))[0] - _energies(v, s)[0]
             e_touch = np.sqrt(np.maximum(1.0 - loss / (0.25 * g0[:, 0] ** 2), 0.0))
             r_a = -np.sum(g1 * n_a, -1) / np.sum(g0 * n_a, -1)
             r_j = -np.sum(g1 * n_j, -1) / np.sum(g0 * n_j, -1)
+            r_p = -np.sum(g1 * T._separation_normal(x, v), -1) / g0[:, 0]  # the pair's frame (touch n = x)
             key = f"r_n {r_n}, t_n/{f}, {steps} steps"
-            out[key] = {f"{a:g}": {"energy_touch": float(np.mean(e_touch[k]) - r_n), "apse": float(np.mean(r_a[k]) - r_n),
+            out[key] = {f"{a:g}": {"energy_touch": float(np.mean(e_touch[k]) - r_n), "pair": float(np.mean(r_p[k]) - r_n), "apse": float(np.mean(r_a[k]) - r_n),
                                    "impulse": float(np.mean(r_j[k]) - r_n)}
                         for i, a in enumerate(angles) for k in [which == i]}
             print(key, {a: {q: round(x, 4) for q, x in d.items()} for a, d in out[key].items()}, flush=True)
@@ -114,7 +116,7 @@ def gas_collisions(col, n=4096):
         drot_dR, dtot_dR = (rp[1] - rm[1]) / (2 * eps * R), (sum(rp) - sum(rm)) / (2 * eps * R)
         ht, hr = rule(math.sqrt(R))
         for f, steps in ((1, 20), (1, 80), (4, 80)):
-            vel, v, s, _, _ = _collide(col, g, gam, w1 * math.sqrt(R), ph, r_n, rtm, mu, T.T_N / f, steps)
+            vel, v, s, _, _, _ = _collide(col, g, gam, w1 * math.sqrt(R), ph, r_n, rtm, mu, T.T_N / f, steps)
             e0, e1 = _energies(vel, w1 * math.sqrt(R)), _energies(v, s)
             st, sr = np.mean(e1[0] - e0[0]), np.mean(e1[1] - e0[1])
             tot = abs(ht + hr)

@@ -77,7 +77,8 @@ numerics, 8e-6 with 80 steps per contact (the law's previous form: 5.0e-3, at 80
 friction cap and the impulse ratio refer to the spring-dashpot's F_n >= 0. (The frame: -g_n' / g_n
 in the pair's frame is the ratio of d|r|/dt at separation and at touch, the two instants at which
 the discs touch, with no choice of normal; for a smooth pair it equals the energy restitution
-sqrt(1 - dE / (m_eff g_n0^2 / 2)) exactly. The law's previous form resolved the rule at the apse
+sqrt(1 - dE / (m_eff g_n0^2 / 2)) (exactly in continuous time: with the co-rotation force g_t is
+constant through the contact; time-stepped within 1e-3 at 88 deg, 20 steps). The law's previous form resolved the rule at the apse
 normal, raised the normal force of sliding contacts to make up the pulse's shortfall and had no
 co-rotation force: r_n off by 0.065 at 85 deg in this frame, slip by 0.074; an orbit attraction
 alone, without the Coriolis term, does work when the tangential force changes g_t and made
