@@ -531,7 +531,7 @@ NUMBERS = [
                     100 * dilute_vs_dsmc("soft impulse_ratio")["R_dev"], 100 * dilute_vs_dsmc("soft impulse_ratio")["R_dev_err"],
                     100 * dilute_vs_dsmc("soft cundall_strack")["T_tr_dev"], 100 * dilute_vs_dsmc("soft cundall_strack")["R_dev"]),
            ("+.1f", ".1f", "+.1f", ".1f", "+.1f", "+.1f")),
-    Number("Soft-sphere simulator", "`cundall_strack` {}, {}%), T_tr {} +- {}% above ED",
+    Number("Soft-sphere simulator", "`cundall_strack` {}, {}%), T_tr {} +- {}% from ED",
            lambda: (dense_vs_ed("soft cundall_strack")["R"], 100 * dense_vs_ed("soft cundall_strack")["R_dev"],
                     100 * dense_vs_ed("soft impulse_ratio")["T_tr_dev"], 100 * dense_vs_ed("soft impulse_ratio")["T_tr_dev_err"]),
            (".3f", "+.1f", "+.1f", ".1f")),
