@@ -33,6 +33,7 @@ import csv
 import functools
 import json
 import re
+import statistics
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,7 +41,7 @@ from typing import Callable
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
-DOCS = ("README.md", "docs/physics.md", "benchmarks/simulator/README.md")  # the documents whose numbers are listed here
+DOCS = ("README.md", "docs/physics.md", "benchmarks/simulator/README.md", "benchmarks/ed/README.md")  # the documents whose numbers are listed here
 ENGINES = "benchmarks/engines"
 SIMULATOR = "benchmarks/simulator"
 
@@ -297,6 +298,41 @@ def ed_speed(variant: str, stat: str = "median") -> float:
     return {"min": min, "max": max}[stat](r["collisions_per_cpu_s"] for r in d["runs"][variant])
 
 
+def ed_round_ratio(variant: str) -> float:
+    """Median over the rounds of benchmarks/ed/profile.json of the CPU time of kernel ``variant`` over
+    this tree's ("after") in the same round."""
+    return statistics.median(ed_round_ratios(variant))
+
+
+def ed_round_ratios(variant: str) -> list:
+    """Per round of benchmarks/ed/profile.json: the CPU time of kernel ``variant`` over this tree's ("after")."""
+    r = load_json("benchmarks/ed/profile.json")["runs"]
+    return [a["cpu_s"] / b["cpu_s"] for a, b in zip(r[variant], r["after"])]
+
+
+def ed_round_range(variant: str) -> tuple:
+    return min(ed_round_ratios(variant)), max(ed_round_ratios(variant))
+
+
+def ed_profile_load() -> tuple:
+    """Lowest and highest load average over benchmarks/ed/profile.json's runs."""
+    r = load_json("benchmarks/ed/profile.json")["runs"]
+    loads = [x["load1"] for v in r.values() for x in v]
+    return min(loads), max(loads)
+
+
+def ed_ns(kernel: str, event: str) -> float:
+    """ns per event of one event type in benchmarks/ed/profile.json's profiled run of ``kernel``."""
+    return load_json("benchmarks/ed/profile.json")["split"][kernel][event]["ns_per_event"]
+
+
+def ed_default_range() -> tuple:
+    """Lowest and highest collisions per CPU second of speed.json's default runs (ed_kicks 1, the kernel's skin)."""
+    x = [r["collisions_per_cpu_s"] for r in load_json("benchmarks/ed/speed.json")["runs"]
+         if r["kicks_per_mft"] == 1.0 and abs(r["skin_spacings"] - 0.4) < 1e-9]
+    return min(x), max(x)
+
+
 def ed_split(kernel: str = "after") -> tuple:
     """Shares of the profiled cycles (benchmarks/ed/profile.json): collisions, kicks, list rebuilds, stale
     events without their event-queue updates (2, 2, 1, 1 each), then all queue updates (the calendar's,
@@ -352,6 +388,7 @@ def _closure_table() -> str:
 TABLES = [Table("closure-errors", _closure_table)]
 
 _S, _M = "Soft-sphere simulator", "DSMC"
+_ED8 = "No reference counts, an event calendar, lists of one cache line (session 8: profile.json, speed.json)"
 NUMBERS = [
     # closures against DSMC (benchmarks/engines/table.md)
     Number("Benchmarks", "coulomb closure within {}% (T_tr) / {}% (R) of DSMC, paper closure {}% / {}%",
@@ -453,6 +490,37 @@ NUMBERS = [
                         if r["kicks_per_mft"] == 1.0 and abs(r["skin_spacings"] - 0.4) < 1e-9),
                     max(r["collisions_per_cpu_s"] for r in load_json("benchmarks/ed/speed.json")["runs"]
                         if r["kicks_per_mft"] == 0.25)), sci(2)),
+    # benchmarks/ed/README.md's session-8 section (profile.json, speed.json)
+    Number(_ED8, "against d2aac41 | {} ({}-{}, faster in {} of {} rounds); {} ({}-{}) against the cell kernel | {}-{} |",
+           lambda: (ed_round_ratio("d2aac41"), *ed_round_range("d2aac41"),
+                    sum(r > 1.0 for r in ed_round_ratios("d2aac41")), len(ed_round_ratios("d2aac41")),
+                    ed_round_ratio("before"), *ed_round_range("before"), *ed_profile_load()),
+           (".2f", ".2f", ".2f", "d", "d", ".2f", ".2f", ".2f", ".1f", ".1f"), doc="benchmarks/ed/README.md"),
+    Number(_ED8, "profile.json (load {}): {} collisions per CPU second (median; {}-{}) against {}\nfor d2aac41 and {} "
+                 "for the cell kernel; time split collisions {}%, kicks {}%, list rebuilds\n{}%, stale events {}%, "
+                 "calendar updates {}%, samples {}% (readme_numbers' split); per event\ncollisions {} ns ({} for d2aac41), "
+                 "kicks {} ({}), list rebuilds {} ({}), stale events {}\n({}), a queue update {} ns ({} for the heap), "
+                 "a sample {} ms.",
+           lambda: (max(ed_profile_load()), ed_speed("after"), ed_speed("after", "min"), ed_speed("after", "max"),
+                    ed_speed("d2aac41"), ed_speed("before"), *ed_split(),
+                    *(ed_ns(k, e) for e in ("collisions", "kicks", "list_rebuilds", "stale_events") for k in ("after", "d2aac41")),
+                    ed_ns("after", "calendar_updates"), ed_ns("d2aac41", "heap_updates"), ed_ns("after", "samples") / 1e6),
+           (".1f", sci(2), sci(2), sci(2), sci(2), sci(2), pct(0), pct(0), pct(0), pct(0), pct(0), pct(0),
+            ".0f", ".0f", ".0f", ".0f", ".0f", ".0f", ".0f", ".0f", ".0f", ".0f", ".2f"), doc="benchmarks/ed/README.md"),
+    Number(_ED8, "speed.json (load {}): {}\ncollisions per CPU second in the best default run ({}-{} over 4), {}x the cell kernel\n"
+                 "({}, {}); its least-squares costs: a full prediction with its queue update {} ns, a list\nrebuild {} ns.",
+           lambda: (load_json("benchmarks/ed/speed.json")["default_run"]["load1"],
+                    load_json("benchmarks/ed/speed.json")["default_run"]["collisions_per_cpu_s"],
+                    *ed_default_range(), load_json("benchmarks/ed/speed.json")["speedup_over_reference"],
+                    *load_json("benchmarks/ed/speed.json")["speedup_over_reference_per_repeat"],
+                    load_json("benchmarks/ed/speed.json")["cost_per_event_ns"]["full_prediction"],
+                    load_json("benchmarks/ed/speed.json")["cost_per_event_ns"]["list_rebuild"]),
+           (".1f", sci(2), sci(2), sci(2), ".2f", ".2f", ".2f", ".0f", ".0f"), doc="benchmarks/ed/README.md"),
+    Number(_ED8, "is not reached on this host** ({} at load {}-{} in",
+           lambda: (ed_speed("after"), load_json("benchmarks/ed/speed.json")["default_run"]["load1"], max(ed_profile_load())),
+           (sci(2), ".1f", ".1f"), doc="benchmarks/ed/README.md"),
+    Number(_ED8, "and {}x of that is ~{}; session 7's", lambda: (ed_round_ratio("d2aac41"), 7.1e5 * ed_round_ratio("d2aac41")),
+           (".2f", sci(2)), doc="benchmarks/ed/README.md"),
     # the CLI's persistent compilation cache (benchmarks/simulator/compile_cache.json)
     Number("Command line", "the demo took {} s of wall time with an empty cache and {} s with it, the dilute scene "
                            "{} s and {} s",
@@ -551,12 +619,15 @@ NUMBERS = [
            lambda: (1 - ed_enskog(0.34)["ratio"], ed_enskog(0.34)["count_error"],
                     ed_enskog(0.05)["ratio"] - 1, ed_enskog(0.05)["count_error"]), pct(2)),
     Number("Event-driven hard discs", "{} collisions per CPU second (median; {}-{}), {}x the cell kernel it replaced "
-                                      "(98536a9: cells of sigma with crossing events) in the same process; time split "
-                                      "collisions {}%, kicks {}%, list rebuilds {}%, stale events {}%, heap {}%, samples {}%; {} with "
-                                      "ed_kicks = 0.25",
+                                      "(98536a9: cells of sigma with crossing events) in the same process and {}x the kernel of\n"
+                                      "d2aac41",
            lambda: (ed_speed("after"), ed_speed("after", "min"), ed_speed("after", "max"),
-                    ed_speed("after") / ed_speed("before"), *ed_split(), ed_speed("after, ed_kicks 0.25")),
-           (sci(2), sci(2), sci(2), ".2f", pct(0), pct(0), pct(0), pct(0), pct(0), pct(0), sci(2))),
+                    ed_speed("after") / ed_speed("before"), ed_round_ratio("d2aac41")),
+           (sci(2), sci(2), sci(2), ".2f", ".2f")),
+    Number("Event-driven hard discs", "time split collisions {}%,\nkicks {}%, list rebuilds {}%, stale events {}%, "
+                                      "calendar {}%, samples {}%; {} with ed_kicks = 0.25",
+           lambda: (*ed_split(), ed_speed("after, ed_kicks 0.25")),
+           (pct(0), pct(0), pct(0), pct(0), pct(0), pct(0), sci(2))),
     Number("Event-driven hard discs", "(benchmarks/ed/profile.json, N = 11025, driven, one thread,\nthis host at load {}-{};",
            lambda: (min(r["load1"] for v in load_json("benchmarks/ed/profile.json")["runs"].values() for r in v),
                     max(r["load1"] for v in load_json("benchmarks/ed/profile.json")["runs"].values() for r in v)), ".1f"),
