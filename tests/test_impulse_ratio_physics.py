@@ -12,22 +12,17 @@ R does not depend on xi0), and the spins start at the scenes' mean MF R; t_skip 
 Error bars do not come from the short soft run itself (blocking needs ~50 correlation times):
 DSMC runs each scene with DSMC_SEEDS independent seeds, and the spread of their window means is
 the statistical error sigma of ONE run of this N and window (same gas, same N, same sampling);
-the soft engine runs each scene with SOFT_SEEDS seeds (fixed: 100 + 10 j + k), so the soft mean's
-error is sigma / sqrt(SOFT_SEEDS), the DSMC mean's sigma / sqrt(DSMC_SEEDS).
+the soft mean's error is sigma, the DSMC mean's sigma / sqrt(DSMC_SEEDS).
 
-CI (reduced): 3 scenes (mu, r_n, r_t^m) = (0.1, 0.9, 0.4), (0.5, 0.9, 0.4), (1, 0.9, 0) x 4 seeds in
-one soft batch, N = 500, 25 time units (~5 t_c). ROUGHGAS_FULL=1: the issue's grid mu in {0.1, 0.5, 1}
+CI (reduced): 3 scenes (mu, r_n, r_t^m) = (0.1, 0.9, 0.4), (0.5, 0.9, 0.4), (1, 0.9, 0) in one
+soft batch, N = 500, 25 time units (~5 t_c). ROUGHGAS_FULL=1: the issue's grid mu in {0.1, 0.5, 1}
 x r_n in {0.9, 0.95} x r_t^m in {0, 0.4}, N = 1000, 100 time units.
 Tolerances: T_tr within 1% and R within 2% of DSMC (the issue's bounds) plus 3 combined standard
 errors; the test also requires those 3 sigma to stay below 12% (T_tr) / 16% (R), so that it still
 resolves the old cundall_strack law's departure (R 22% low at mu = 0.5, issue 10: 2% + 16% < 22%).
-Measured (CI size, 2026-12-18, 78-148 s for the whole file at load 1-3 on the shared 2-core host,
-4 soft seeds): soft/DSMC - 1 in T_tr +4.6 +- 1.2%, +3.2 +- 2.1%, -1.9 +- 1.4% and in R +2.0 +- 2.9%,
--1.1 +- 1.9%, -4.8 +- 1.2% for the three scenes: the mu = 0.1 scene's T_tr is within 0.1% of its
-bound (with 3 seeds it was 0.04% beyond it, with the single seed 100 +8.4%; eight other seeds gave
-the law 7.341 +- 0.061 and the law without its outside-slip re-solve 7.392 +- 0.121, and that law over 100 time
-units 6 seeds +1.6 +- 0.5%: the 25-unit window's excess is scatter and the relaxation from the MF
-start, not the law). At this size the test checks R to 6-11% and T_tr to 5-8%, not the
+Measured (CI size, 2026-12-17, 51-70 s CPU for the whole file at load 3.5-7 on the shared 2-core host):
+soft/DSMC - 1 in T_tr +5.7 +- 2.1%, -5.0 +- 3.6%, -2.8 +- 2.4% and in R -0.2 +- 5.1%, +0.3 +- 3.3%,
++1.6 +- 2.0% for the three scenes: at this size the test checks R to 8-17% and T_tr to 7-12%, not the
 issue's 1% / 2% (one N = 500 window of ~3.5 t_c fluctuates by 2-4%; reaching 0.3% would need
 ~100x the CPU); the 1% / 2% claim needs the ROUGHGAS_FULL=1 grid.
 """
@@ -51,9 +46,6 @@ else:
     N, DURATION = 500, 25.0
 T_0 = 7.3
 DSMC_SEEDS = 8
-#: soft runs per scene, averaged: one run of this N and window fluctuates by 2-5% in T_tr (8 seeds of
-#: the mu = 0.1 scene), as much as the 1% + 3 sigma bound allows (3 seeds: that scene 0.04% beyond it)
-SOFT_SEEDS = 4
 #: kicks so fine that DSMC's saw-tooth does not move R (0.1 moved R by ~1.3% at mu = 0.5)
 KICK_SAWTOOTH = 0.02
 
@@ -74,8 +66,7 @@ def _scenes():
     proto = {"protocol.initial_temperature": T_0, "protocol.initial_spin_temperature": float(np.mean(rs)) * T_0,
              "protocol.equilibration_time": 0.0, "protocol.duration": DURATION,
              "protocol.sample_interval": 0.25, "numerics.chunk_time": DURATION}
-    return [s.replace(**proto, **{"protocol.seed": 100 + 10 * j + k}) for j in range(SOFT_SEEDS)
-            for k, s in enumerate(scenes)], 1.2 * max(t_cs)
+    return [s.replace(**proto, **{"protocol.seed": 100 + k}) for k, s in enumerate(scenes)], 1.2 * max(t_cs)
 
 
 def _window_means(r, t_skip):
@@ -87,9 +78,7 @@ def _window_means(r, t_skip):
 @pytest.fixture(scope="module")
 def runs():
     scenes, t_skip = _scenes()
-    soft = sim.run_batch(scenes)  # one compilation for every scene and seed (vmap)
-    n = len(GRID)
-    scenes, soft = scenes[:n], [soft[k::n] for k in range(n)]
+    soft = sim.run_batch(scenes)  # one compilation for every scene (vmap)
     reps = [s.replace(**{"protocol.seed": 1000 * (k + 1) + j}) for k, s in enumerate(scenes) for j in range(DSMC_SEEDS)]
     hard = dsmc.run_batch(reps, kick_sawtooth=KICK_SAWTOOTH)
     hard = [hard[k * DSMC_SEEDS:(k + 1) * DSMC_SEEDS] for k in range(len(scenes))]
@@ -100,13 +89,12 @@ def runs():
 def test_finite_friction_steady_states_match_dsmc(runs):
     scenes, soft, hard, t_skip = runs
     rows = []
-    for s, runs_s, reps in zip(scenes, soft, hard):
-        ta, ra = np.mean([_window_means(a, t_skip) for a in runs_s], axis=0)
+    for s, a, reps in zip(scenes, soft, hard):
+        ta, ra = _window_means(a, t_skip)
         m = np.array([_window_means(b, t_skip) for b in reps])
         tb, rb = m.mean(axis=0)
         st, sr = m.std(axis=0, ddof=1)  # error of one run of this N and window
-        f = math.sqrt(1 / SOFT_SEEDS + 1 / DSMC_SEEDS)  # the soft mean's and the DSMC mean's
-        et, er = st * f, sr * f
+        et, er = st * math.sqrt(1 + 1 / DSMC_SEEDS), sr * math.sqrt(1 + 1 / DSMC_SEEDS)
         c = s.collision
         rows.append((c.friction, c.normal_restitution, c.max_tangential_restitution,
                      ta / tb - 1, et / tb, ra / rb - 1, er / rb))
@@ -118,4 +106,4 @@ def test_finite_friction_steady_states_match_dsmc(runs):
         assert 3 * et < 0.12 and 3 * er < 0.16, label  # still resolves the old law's 22% in R
         assert abs(dt) < 0.01 + 3 * et, label
         assert abs(dr) < 0.02 + 3 * er, label
-    assert all(r.info["tangential_model"] == "impulse_ratio" for runs_s in soft for r in runs_s)
+    assert all(r.info["tangential_model"] == "impulse_ratio" for r in soft)

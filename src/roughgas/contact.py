@@ -77,8 +77,7 @@ numerics, 8e-6 with 80 steps per contact (the law's previous form: 5.0e-3, at 80
 friction cap and the impulse ratio refer to the spring-dashpot's F_n >= 0. (The frame: -g_n' / g_n
 in the pair's frame is the ratio of d|r|/dt at separation and at touch, the two instants at which
 the discs touch, with no choice of normal; for a smooth pair it equals the energy restitution
-sqrt(1 - dE / (m_eff g_n0^2 / 2)) (exactly in continuous time: with the co-rotation force g_t is
-constant through the contact; time-stepped within 1e-3 at 88 deg, 20 steps). The law's previous form resolved the rule at the apse
+sqrt(1 - dE / (m_eff g_n0^2 / 2)) exactly. The law's previous form resolved the rule at the apse
 normal, raised the normal force of sliding contacts to make up the pulse's shortfall and had no
 co-rotation force: r_n off by 0.065 at 85 deg in this frame, slip by 0.074; an orbit attraction
 alone, without the Coriolis term, does work when the tangential force changes g_t and made
@@ -99,21 +98,6 @@ L = sqrt(2 max(H, 0) / m_t), the kick is scaled down (s) so that the slip it lea
 direction is at most (1 - BRAKE_FRACTION) p + L when braking and sqrt(p^2 + L^2) otherwise:
 beyond zero the slip energy m_t p^2 / 2 grows only out of the budget, and a contact whose
 budget is spent brakes at most a quarter of its slip per step.
-
-Slip changed from outside. Q = H - (R g_ct + R^2 / (2 m_t)), the budget less the work the rest R
-will do on the present slip, does not change under a contact's own kicks, however R is split. A
-slip change from outside the pair, d_out (another contact's kick on one of the discs), moves it by
--R d_out: without a response the contact ends holding budget it never returns (dissipated when it
-opens) or is cut where its plan needs more than the budget, so the budget turns such changes of
-either sign into a loss (measured: 3.7% of the 3.9% an elastic rough gas lost, from the 4% of its
-contacts that are not binary). So each step R is re-solved to keep Q: the final slip
-p_f = g_ct + R / m_t becomes sign(p_f) sqrt(p_f^2 - 2 d_out R / m_t) (0 where the root is
-imaginary). d_out is measured exactly from one more number per contact, the slip its own last kicks
-left (its tangential kick and the co-rotation force's part along t; kept in the pair's ``trial``
-history slot, which this law does not otherwise use): the slip now less that one, less the turning
-of the tangent under the half-step velocity, g . (t_now - t_before) (t_before from r_ij + g dt; the
-pair's normal force has no part on the old tangent). It is applied where d_out exceeds 1e-9 of the
-slip: a binary collision keeps its R bit for bit (benchmarks/contact/rt_grid: the same numbers).
 Hence
 
 - an isolated contact is never cut in the limit dt -> 0 (its work reaches W* exactly when
@@ -122,20 +106,16 @@ Hence
   the tangential forces (max(H, 0) is the energy a contact has taken from the slip and may
   return, up to r_t^2 of the approach slip energy; when a contact opens its leftover budget is
   dissipated), and no contact ever does net positive tangential work (W <= 0), in any
-  configuration (re-solving R changes the plan, not the budget's cap). Two approximations
-  remain, both of order 1 / (steps per contact): dW counts a contact's own kick, not the cross
-  terms with other kicks on the same disc in the same step; and at a full step velocity
-  Verlet's velocities hold half of the last kick while H is charged for all of it, so E*
-  sampled there carries an offset of up to one kick's work. Measured: the elastic rough gas of
-  ``tests/test_simulate.py`` (r_n = r_t^m = 1, mu = inf, phi = 0.34, 44 collisions per
-  particle) loses 0.49% (without the re-solving of R 3.15%; the elastic smooth gas drifts by
-  2e-4; a binary collision's own loss and the split of the gas's are in
-  ``benchmarks/contact/elastic_loss.json``); an undriven elastic rough gas at phi = 0.6 averages
-  within 4.8e-5 of its start over the second half and ends at +2.6e-4 (without the re-solving
-  -7.0e-3 and -1.06e-2), never above it by more than 5.1e-3 (one sample: the offset), where the
-  Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E* never rises between samples; a hand-built
-  three-disc event never rises above its start (``tests/test_impulse_ratio.py``).
-  ``integrator.energy`` reports max(H, 0) as the tangential part of the elastic energy.
+  configuration. Two approximations remain, both of order 1 / (steps per contact): dW counts
+  a contact's own kick, not the cross terms with other kicks on the same disc in the same
+  step; and at a full step velocity Verlet's velocities hold half of the last kick while H is
+  charged for all of it, so E* sampled there carries an offset of up to one kick's work
+  (measured: an undriven elastic rough gas at phi = 0.6 never rises above its start by more
+  than 3.8e-3 and keeps E* within 1.23e-2, ending at -1.06e-2 (a loss: the budget's cuts in
+  contacts that are not binary), where the Cundall-Strack law loses 2.3e-2; with r_n = 0.9 E*
+  never rises between samples; a hand-built three-disc event never rises above its start;
+  ``tests/test_impulse_ratio.py``). ``integrator.energy`` reports max(H, 0) as the
+  tangential part of the elastic energy.
 
 Tangential, ``tangential_model = "cundall_strack"`` (LAMMPS/DEM codes' spring, kept for
 comparisons): a scalar spring displacement xi along t per contact, started at
@@ -506,10 +486,8 @@ class PairForces(eqx.Module):
             (impulse_ratio).
         budget: work budget H after this step [energy] (impulse_ratio; 0 otherwise).
         overlap: delta = 2a - |r_ij| [length] (<= 0 when apart; exactly 0 for padding).
-        normal_trial: the pair's second history slot: cundall_strack, k_n delta + gamma_n g_n
-            before clipping [force] (its sign change locates the end of the force pulse);
-            impulse_ratio, the slip its own kicks leave for the next step [velocity] (0 where no
-            rest R is left; module docstring: slip changed from outside).
+        normal_trial: k_n delta + gamma_n g_n before clipping [force] (its sign change locates
+            the end of the force pulse).
         new_contact: in contact now, not at the previous step (a collision starts).
     """
 
@@ -578,7 +556,7 @@ def _co_rotation_force(law: ContactLaw, g_t, g_n, dist, overlap, weight, contact
 
 
 def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact, lam_prev, h_prev,
-                   dt, overlap, g_n, slip_prev, co_t):
+                   dt, overlap, g_n):
     """F_t, R (tangential impulse still to deliver) and H of the impulse_ratio law for one step
     (module docstring).
 
@@ -586,10 +564,7 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     on the normal at touch (u dt before this step, on the straight line): with the co-rotation
     force (``_co_rotation_force``) the contact is the rule's collision at that normal, carried
     round by the orbit. The kick I = lambda_k F_n dt is scaled by s in [0, 1] so that its work
-    dW = I g_ct + I^2 / (2 m_t) stays within max(H, 0). R is re-solved against slip changes from
-    outside the pair, measured with ``slip_prev``, the slip the pair's own last kicks left (its
-    tangential kick and ``co_t``, the co-rotation force's part along t); returns also that slip for
-    the next step.
+    dW = I g_ct + I^2 / (2 m_t) stays within max(H, 0).
     """
     from .collision import CollisionRule, tangential_coupling, tangential_restitution
 
@@ -623,26 +598,6 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     # whatever g_n0): the history slot holds what is left of it, R
     j_t = lam0 * (1.0 + r_n) * m_eff * g_n0
     rest = jnp.where(new, jnp.where(approach, j_t, 0.0), lam_prev)
-    # slip changed from outside since the last step (another contact on a disc): the slip now less
-    # the one this contact's own last kicks left (slip_prev) and less the turning of the tangent under
-    # the half-step velocity, g . (t_now - t_before) (exact: the slip then plus the last kicks resolved
-    # on the old tangent, where the pair's own normal force has no part, plus this term)
-    r_b = r_ij + g_half * dt  # the last step's relative position (the drift is exact)
-    n_b = r_b / jnp.sqrt(jnp.maximum(jnp.sum(r_b * r_b, axis=-1), 1e-300))[..., None]
-    t_b = jnp.stack([-n_b[..., 1], n_b[..., 0]], axis=-1)
-    n_k = r_ij / jnp.sqrt(jnp.maximum(jnp.sum(r_ij * r_ij, axis=-1), 1e-300))[..., None]
-    t_k = jnp.stack([-n_k[..., 1], n_k[..., 0]], axis=-1)
-    d_out = g_ct_half - slip_prev - jnp.sum(g_half * (t_k - t_b), axis=-1)
-    # Q = H - (R p + R^2 / (2 m_t)), the budget less the work R will do on the slip p, does not change
-    # under the contact's own kicks (however R is split) and moves by -R d_out under an outside change:
-    # R is re-solved to keep Q, so the contact still ends having done its planned work (an elastic
-    # contact: none) instead of leaving a budget behind or being cut (the final slip p + R / m_t keeps
-    # its side; p_f = 0 where the outside change took more than the plan can give back)
-    p_plan = g_ct_half + rest / m_t
-    p_f = jnp.where(p_plan >= 0, 1.0, -1.0) * jnp.sqrt(jnp.maximum(p_plan**2 - 2.0 * d_out * rest / m_t, 0.0))
-    # (only where d_out is more than round-off: a binary collision keeps its R bit for bit)
-    outside = jnp.abs(d_out) > 1e-9 * (jnp.abs(g_ct_half) + jnp.abs(p_plan))
-    rest = jnp.where(contact & ~new & (rest != 0) & outside, m_t * (p_f - g_ct_half), rest)
     # this step's ratio: what is left over (1 - DELIVERY_MARGIN) x the normal impulse still to come,
     # J_rem (``_remaining_normal_impulse``) plus half of this sample (velocity Verlet applies it for
     # dt centred on now); a sample that exceeds it is the last and delivers all of R
@@ -672,9 +627,7 @@ def _impulse_ratio(law: ContactLaw, f_n, r_ij, g_half, w_sum_half, radius, u, g_
     f_t = s * lam * f_n
     rest = jnp.where(contact, rest - f_t * dt, 0.0)
     h = jnp.where(contact, h - work, 0.0)
-    # the slip this step's kicks leave for the next step (kept only while there is a rest to re-solve)
-    slip_next = jnp.where(contact & (rest != 0), g_ct_half + f_t * dt / m_t + co_t * dt / m_eff, 0.0)
-    return f_t, rest, h, slip_next
+    return f_t, rest, h
 
 
 def _cundall_strack(law: ContactLaw, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev, trial_prev,
@@ -711,7 +664,7 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
             Verlet), whose contact slip g_ct = g . t + a (w_i + w_j) integrates xi and is the
             slip this step's tangential kick acts on.
         xi_prev, overlap_prev, trial_prev, budget_prev: the pair's tangential history, overlap,
-            second history slot (``PairForces.normal_trial``) and work budget at the previous step.
+            unclipped normal force and work budget at the previous step.
         radius: a; dt: the time step; valid: mask of real (not padding) pairs.
 
     Velocity Verlet applies each force sample for dt in total, so the impulse of a contact is
@@ -753,26 +706,25 @@ def pair_forces(law: ContactLaw, r_ij, g, g_half, w_sum_half, xi_prev, overlap_p
     if law.no_tangential_force:  # impulse_ratio with J_t* = 0 in every element (ContactLaw): exact zeros
         zeros = jnp.zeros_like(overlap)
         force = (co_n - f_n)[..., None] * n + co_t[..., None] * t
-        return PairForces(force=force, torque=zeros, xi=zeros, budget=zeros, overlap=overlap, normal_trial=zeros,
+        return PairForces(force=force, torque=zeros, xi=zeros, budget=zeros, overlap=overlap, normal_trial=trial,
                           new_contact=new)
     if model != "impulse_ratio":
         f_t_cs, xi_cs = _cundall_strack(law, f_n, trial, u, g_ct_half, new, contact, contact_prev, safe, xi_prev,
                                         trial_prev, dt)
     if model != "cundall_strack":
-        f_t_ir, rest, h, slip_next = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new,
-                                                    contact, xi_prev, budget_prev, dt, overlap, g_n, trial_prev, co_t)
+        f_t_ir, rest, h = _impulse_ratio(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact,
+                                         xi_prev, budget_prev, dt, overlap, g_n)
     if model == "cundall_strack":
         force = -f_n[..., None] * n + f_t_cs[..., None] * t
         return PairForces(force=force, torque=radius * f_t_cs, xi=xi_cs, budget=jnp.zeros_like(overlap), overlap=overlap,
                           normal_trial=trial, new_contact=new)
     if model == "impulse_ratio":
-        f_t, xi, budget, trial = f_t_ir, rest, h, slip_next
+        f_t, xi, budget = f_t_ir, rest, h
     else:  # MIXED_MODELS: both laws evaluated, one selected per pair
         ratio = law.tangential_model == _IMPULSE_RATIO
         f_t = jnp.where(ratio, f_t_ir, f_t_cs)
         xi = jnp.where(ratio, rest, xi_cs)
         budget = jnp.where(ratio, h, 0.0)
-        trial = jnp.where(ratio, slip_next, trial)
         co_n = jnp.where(ratio, co_n, 0.0)
         co_t = jnp.where(ratio, co_t, 0.0)
     # the torque is the tangential contact force's alone: the co-rotation force acts on the centres

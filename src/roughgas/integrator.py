@@ -107,8 +107,8 @@ class State(eqx.Module):
         force (N, 2), torque (N,): at the current positions (velocity Verlet).
         pairs: the candidate-pair list; xi (P,), budget (P,), overlap (P,): per-pair tangential
             history (``roughgas.contact``: spring or tangential impulse still to deliver, work budget), overlap
-            (contact: overlap > 0) and ``trial`` (the law's second slot, ``PairForces.normal_trial``:
-            unclipped normal force, or the impulse_ratio law's slip), carried across rebuilds by pair key.
+            (contact: overlap > 0) and unclipped normal force ``trial``, carried across
+            rebuilds by pair key.
         step: steps since the last ``reset``; collisions: new contacts since then.
         max_overlap: largest overlap / diameter since the last ``clear_flags``.
         overflow: some rebuild overflowed since the last ``clear_flags``.
