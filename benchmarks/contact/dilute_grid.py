@@ -40,7 +40,6 @@ def _cpu():
 def main(n=1000, duration=100.0):
     P.GRID = [(mu, r_n, rtm) for mu in (0.1, 0.5, 1.0) for r_n in (0.9, 0.95) for rtm in (0.0, 0.4)]
     P.N, P.DURATION = int(n), float(duration)
-    P.SOFT_SEEDS = 1  # one soft run per scene (seed 100 + k): the grid's protocol, its sigma per scene
     load0, cpu0, wall0 = os.getloadavg()[0], _cpu(), time.time()
     scenes, t_skip = P._scenes()
     soft = sim.run_batch(scenes)

@@ -20,9 +20,11 @@ work W(s = 1) - W(s_lift) with s_lift the scale that braking to zero and then p_
 lift) alone would allow, and ``cut_brake``, W(s_lift) - W(s), the BRAKE_FRACTION cap's (negative: it
 keeps slip energy out of H). A cut moves no energy out of E* by itself; it shapes what is left over.
 
-Variants (switches of ``_law``): the law as it is (``gas_law``); without its re-solving of R against
-slip changes from outside the pair (``gas_previous``: the law before it, whose loss this decomposes);
-that one without the budget's clip (s = 1: are the step errors symmetric?), with BRAKE_FRACTION = 1
+Variants (switches of ``_law``): the law on main (``gas_previous``: the co-rotation law, whose loss
+this decomposes); with the re-solving of R against slip changes from outside the pair (``gas_law``:
+candidate 58bac1a, measured there, reverted in 9c1a243: it removed the elastic loss but cost r_t^m = 0
+gases 7.7% of R, because at r_t ~ 0 the rule's target is the slip, not the energy; running it needs
+that commit's pair law); the law on main without the budget's clip (s = 1: are the step errors symmetric?), with BRAKE_FRACTION = 1
 (no brake cap), with a cut kick's impulse dropped from R (``forfeit``), and with R re-solved every
 step so that its work is the budget (``energy_target``: Q = 0, no slack; conserves the gas but is
 ill-conditioned where the rule's final slip is small). Then binary collisions over the gas's impact
@@ -65,15 +67,17 @@ from roughgas.io import write_bytes_atomic  # noqa: E402
 from roughgas.scenes import load_scene  # noqa: E402
 
 OUT = HERE / "elastic_loss.json"
-FLAGS = {"clip": True, "brake": contact.BRAKE_FRACTION, "forfeit": False, "ecri": False, "outside": True}
+FLAGS = {"clip": True, "brake": contact.BRAKE_FRACTION, "forfeit": False, "ecri": False, "outside": False}
 DIAG = []
 _ORIGINAL = contact._impulse_ratio
 
 
 def _law(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact_, lam_prev, h_prev, dt, overlap,
-         g_n, slip_prev, co_t):
+         g_n, slip_prev=None, co_t=None):
     """contact._impulse_ratio with switches FLAGS and diagnostics pushed to DIAG. Switches: ``outside``
-    (the law's re-solving of R against outside slip changes; False: the law without it), ``clip``
+    (the re-solving of R against outside slip changes, candidate 58bac1a, reverted in 9c1a243 because
+    it cost r_t^m = 0 gases 7.7% of R: it needs the pair law of that commit, which passes the slip of
+    the own last kicks and the co-rotation force's part along t; False: the law on main), ``clip``
     (False: s = 1), ``brake`` (BRAKE_FRACTION), ``forfeit`` (a cut kick's impulse is dropped from R),
     ``ecri`` (R re-solved every step so that its work is the budget, Q = 0, with no budget slack)."""
     from roughgas.collision import CollisionRule, tangential_coupling, tangential_restitution
@@ -102,6 +106,8 @@ def _law(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact_
     rest = jnp.where(new, jnp.where(approach, j_t, 0.0), lam_prev)
     h = jnp.where(new, h0, h_prev)
     if FLAGS["outside"]:
+        if slip_prev is None:
+            raise RuntimeError("outside=True needs the pair law of commit 58bac1a (slip_prev, co_t)")
         r_b = r_ij + g_half * dt
         n_b = r_b / jnp.sqrt(jnp.maximum(jnp.sum(r_b * r_b, axis=-1), 1e-300))[..., None]
         t_b = jnp.stack([-n_b[..., 1], n_b[..., 0]], axis=-1)
@@ -140,10 +146,14 @@ def _law(law, f_n, r_ij, g_half, w_sum_half, radius, u, g_ct_half, new, contact_
     f_t = s * lam * f_n
     rest = jnp.where(contact_, rest - (lam * f_n if FLAGS["forfeit"] else f_t) * dt, 0.0)
     h = jnp.where(contact_, h - work, 0.0)
-    slip_next = jnp.where(contact_ & (rest != 0), g_ct_half + f_t * dt / m_t + co_t * dt / m_eff, 0.0)
+    # the slip change of the own kicks, in impulse units (tangential kick + co-rotation force along t)
+    own = f_t * dt + (0.0 if co_t is None else co_t * dt * m_t / m_eff)
     DIAG.append({"work": work, "work_full": b + a, "work_lift": s_lift * b + s_lift**2 * a, "s": s,
                  "off": -(0.5 * s * b + 0.75 * s * s * a), "jt0": jnp.where(new, j_t, 0.0), "g_ct": g_ct_half,
-                 "impulse": f_t * dt + co_t * dt * m_t / m_eff})
+                 "impulse": own})
+    if slip_prev is None:  # the law on main
+        return f_t, rest, h
+    slip_next = jnp.where(contact_ & (rest != 0), g_ct_half + own / m_t, 0.0)
     return f_t, rest, h, slip_next
 
 
@@ -416,16 +426,15 @@ def binary(name, n=4096, **flags):
 
 
 VARIANTS = {
-    "gas_law": lambda: gas("gas_law"),
-    "gas_previous": lambda: gas("gas_previous", outside=False),
-    "gas_previous_no_clip": lambda: gas("gas_previous_no_clip", outside=False, clip=False),
-    "gas_previous_full_brake": lambda: gas("gas_previous_full_brake", outside=False, brake=1.0),
-    "gas_previous_forfeit": lambda: gas("gas_previous_forfeit", outside=False, forfeit=True),
-    "gas_energy_target": lambda: gas("gas_energy_target", outside=False, ecri=True),
+    # (elastic_loss.json's "gas_law" is the candidate with outside=True, measured at 58bac1a)
+    "gas_law": lambda: gas("gas_law", outside=True),
+    "gas_previous": lambda: gas("gas_previous"),
+    "gas_previous_no_clip": lambda: gas("gas_previous_no_clip", clip=False),
+    "gas_previous_full_brake": lambda: gas("gas_previous_full_brake", brake=1.0),
+    "gas_previous_forfeit": lambda: gas("gas_previous_forfeit", forfeit=True),
+    "gas_energy_target": lambda: gas("gas_energy_target", ecri=True),
     "binary_law": lambda: binary("binary_law"),
     "binary_law_no_clip": lambda: binary("binary_law_no_clip", clip=False),
-    "binary_previous": lambda: binary("binary_previous", outside=False),
-    "binary_previous_no_clip": lambda: binary("binary_previous_no_clip", outside=False, clip=False),
 }
 
 
