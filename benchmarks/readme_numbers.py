@@ -519,8 +519,8 @@ NUMBERS = [
     Number(_ED8, "is not reached on this host** ({} at load {}-{} in",
            lambda: (ed_speed("after"), load_json("benchmarks/ed/speed.json")["default_run"]["load1"], max(ed_profile_load())),
            (sci(2), ".1f", ".1f"), doc="benchmarks/ed/README.md"),
-    Number(_ED8, "and {}x of that is ~{}; session 7's", lambda: (ed_round_ratio("d2aac41"), 7.1e5 * ed_round_ratio("d2aac41")),
-           (".2f", sci(2)), doc="benchmarks/ed/README.md"),
+    Number(_ED8, "in the same process, {}x d2aac41's; session 7's", lambda: (ed_round_ratio("d2aac41"),),
+           (".2f",), doc="benchmarks/ed/README.md"),
     # the CLI's persistent compilation cache (benchmarks/simulator/compile_cache.json)
     Number("Command line", "the demo took {} s of wall time with an empty cache and {} s with it, the dilute scene "
                            "{} s and {} s",
