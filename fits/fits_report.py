@@ -322,8 +322,8 @@ def findings(results, previous=None):
         out.append(f"  At r_t^m = 1 (perfectly rough, no tangential loss in the rule) the `impulse_ratio` soft spheres lose "
                    f"energy the rule keeps: fitted r_t^m {s1['fitA_rtm']:.3f} +- {s1['fitA_se']:.3f} and late T_tr sim/MF "
                    f"{s1['late_T_tr_ratio']:.3f} against the event-driven {e1['fitA_rtm']:.3f} and {e1['late_T_tr_ratio']:.3f}"
-                   f"{old} (the cause is not isolated here; benchmarks/contact/ compares the law's binary-collision "
-                   f"r_t with the rule's).\n")
+                   f"{old} (binary collisions keep the energy to 1e-5; the loss is tangential budget left behind by the few "
+                   f"contacts that are not binary, whose slip another contact changes: benchmarks/contact/elastic_loss.json).\n")
     rows = [r for r in results.get("dsmc", {}).get("rows", []) if r["scene"].startswith("paper-fig2-")]
     if rows:
         txt = ", ".join(f"{_g(r['rtm'])} -> {r['fitA_rtm']:.2f} (rms {r['rms_log_T_tr']:.3f})" for r in rows)
